@@ -1,0 +1,34 @@
+"""jaxplan: JAX-accelerated batch trajectory optimisation for one-step pick-and-place."""
+
+from .assets import PLANNING_JOINTS, default_scene_xml, hsr_urdf, hsr_xml, planner_limits
+from .errors import ConfigurationError, FrameNotFoundError, JaxplanError, SceneError
+from .kinematics import (
+    Robot,
+    forward_kinematics,
+    frame_index,
+    frame_jacobian,
+    frame_pose,
+    joint_values,
+)
+from .scene import Scene, default_scene, load_scene
+
+__all__ = [
+    "PLANNING_JOINTS",
+    "ConfigurationError",
+    "FrameNotFoundError",
+    "JaxplanError",
+    "Robot",
+    "Scene",
+    "SceneError",
+    "default_scene",
+    "default_scene_xml",
+    "forward_kinematics",
+    "frame_index",
+    "frame_jacobian",
+    "frame_pose",
+    "hsr_urdf",
+    "hsr_xml",
+    "joint_values",
+    "load_scene",
+    "planner_limits",
+]
