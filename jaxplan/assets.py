@@ -62,6 +62,9 @@ def planner_limits() -> dict[str, dict[str, float]]:
     if missing:
         raise SceneError(f"{path} lacks limits for {', '.join(missing)}")
     return {
-        name: {"velocity": float(joints[name]["velocity"]), "acceleration": float(joints[name]["acceleration"])}
+        name: {
+            "velocity": float(joints[name]["velocity"]),
+            "acceleration": float(joints[name]["acceleration"]),
+        }
         for name in PLANNING_JOINTS
     }

@@ -35,15 +35,21 @@ def _summary(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     model, robot = scene.model, scene.robot
     print(f"scene        {scene.path}")
-    print(f"model        nq={model.nq} nv={model.nv} nu={model.nu} bodies={model.nbody} geoms={model.ngeom}")
-    print(f"robot        {len(robot.body_names)} bodies, {len(robot.joint_names)} joints, "
-          f"aux joints: {', '.join(robot.aux_joint_names)}")
+    print(
+        f"model        nq={model.nq} nv={model.nv} nu={model.nu} bodies={model.nbody} geoms={model.ngeom}"
+    )
+    print(
+        f"robot        {len(robot.body_names)} bodies, {len(robot.joint_names)} joints, "
+        f"aux joints: {', '.join(robot.aux_joint_names)}"
+    )
     print("planning joints (range, planner velocity / acceleration limits):")
     for i, name in enumerate(robot.planning_joint_names):
         lo, hi = float(robot.q_lower[i]), float(robot.q_upper[i])
         rng = "unlimited" if not np.isfinite(lo) else f"[{lo:+.3f}, {hi:+.3f}]"
-        print(f"  {name:18s} {rng:18s} v {float(robot.velocity_limit[i]):.3f}  "
-              f"a {float(robot.acceleration_limit[i]):.3f}")
+        print(
+            f"  {name:18s} {rng:18s} v {float(robot.velocity_limit[i]):.3f}  "
+            f"a {float(robot.acceleration_limit[i]):.3f}"
+        )
     print(f"objects      {', '.join(scene.object_names())}")
     pick_pos, _ = scene.body_pose(scene.pick_object)
     place_pos, _ = scene.site_pose(scene.place_target)
@@ -56,18 +62,24 @@ def _summary(args: argparse.Namespace) -> int:
     pos, rot = frame_pose(robot, scene.q_start, "hand_palm_link")
     err_pos = float(np.abs(np.asarray(pos) - data.xpos[palm]).max())
     err_rot = float(np.abs(np.asarray(rot) - data.xmat[palm].reshape(3, 3)).max())
-    print(f"FK check     palm at start {_fmt(pos)}; "
-          f"vs mj_kinematics: {err_pos:.1e} m, {err_rot:.1e} (rotation)")
+    print(
+        f"FK check     palm at start {_fmt(pos)}; "
+        f"vs mj_kinematics: {err_pos:.1e} m, {err_rot:.1e} (rotation)"
+    )
     # FK check 2: Toyota's check values (hsr.md).
     worst = 0.0
     for label, values, want_pos, want_z in HSR_CHECK_VALUES:
         q = np.array([values.get(n, 0.0) for n in robot.planning_joint_names])
         p, r = frame_pose(robot, q, "hand_palm_link")
-        err = max(np.abs(np.asarray(p) - want_pos).max(), np.abs(np.asarray(r)[:, 2] - want_z).max())
+        err = max(
+            np.abs(np.asarray(p) - want_pos).max(), np.abs(np.asarray(r)[:, 2] - want_z).max()
+        )
         worst = max(worst, float(err))
         print(f"  {label:24s} palm {_fmt(p)} (Toyota {list(want_pos)})")
     ok = worst < 1e-4 and err_pos < 1e-4
-    print(f"FK check     {'passed' if ok else 'FAILED'} (largest deviation from Toyota's values {worst:.1e})")
+    print(
+        f"FK check     {'passed' if ok else 'FAILED'} (largest deviation from Toyota's values {worst:.1e})"
+    )
     return 0 if ok else 1
 
 
@@ -84,7 +96,10 @@ def build_parser() -> argparse.ArgumentParser:
         "kinematics against MuJoCo and Toyota's published values.",
     )
     summary.add_argument(
-        "--scene", default=None, metavar="PATH", help="scene MJCF file (default: the built-in scene)"
+        "--scene",
+        default=None,
+        metavar="PATH",
+        help="scene MJCF file (default: the built-in scene)",
     )
     summary.set_defaults(func=_summary)
     return parser

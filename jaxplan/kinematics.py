@@ -151,7 +151,9 @@ class Robot:
             if j1 in joint_local and j2 in joint_local:
                 coupled[joint_local[j1]] = (joint_local[j2], np.array(model.eq_data[e, :5]))
         independent = [i for i in range(len(joints)) if i not in coupled]
-        aux_names = tuple(joint_names[i] for i in independent if joint_names[i] not in planning_joints)
+        aux_names = tuple(
+            joint_names[i] for i in independent if joint_names[i] not in planning_joints
+        )
         driver_names = tuple(planning_joints) + aux_names
 
         qpos0 = np.array(model.qpos0)
@@ -178,7 +180,8 @@ class Robot:
         if source.shape != (model.nq,):
             raise ConfigurationError(f"qpos must have shape ({model.nq},); got {source.shape}")
         aux_values = {
-            name: float(source[model.jnt_qposadr[joints[joint_names.index(name)]]]) for name in aux_names
+            name: float(source[model.jnt_qposadr[joints[joint_names.index(name)]]])
+            for name in aux_names
         }
 
         limits = planner_limits() if limits is None else limits
@@ -191,11 +194,17 @@ class Robot:
 
         sites = [s for s in range(model.nsite) if model.site_bodyid[s] in local]
         body_rot = np.stack([_quat_to_mat(model.body_quat[b]) for b in bodies])
-        site_rot = np.stack([_quat_to_mat(model.site_quat[s]) for s in sites]) if sites else np.zeros((0, 3, 3))
+        site_rot = (
+            np.stack([_quat_to_mat(model.site_quat[s]) for s in sites])
+            if sites
+            else np.zeros((0, 3, 3))
+        )
         f = jnp.asarray
         return cls(
             body_names=tuple(body_names_all[b] for b in bodies),
-            body_parent=tuple(-1 if b == root else local[int(model.body_parentid[b])] for b in bodies),
+            body_parent=tuple(
+                -1 if b == root else local[int(model.body_parentid[b])] for b in bodies
+            ),
             body_joints=tuple(
                 tuple(joint_local[j] for j in joints if model.jnt_bodyid[j] == b) for b in bodies
             ),

@@ -45,7 +45,9 @@ class Scene:
     @property
     def q_start(self) -> np.ndarray:
         """Start configuration of the planning joints, shape (8,)."""
-        adr = [self.model.jnt_qposadr[self.model.joint(n).id] for n in self.robot.planning_joint_names]
+        adr = [
+            self.model.jnt_qposadr[self.model.joint(n).id] for n in self.robot.planning_joint_names
+        ]
         return self.qpos_start[adr].copy()
 
     def body_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -122,7 +124,9 @@ def load_scene(
     joints = _names(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt)
     missing = [n for n in PLANNING_JOINTS if n not in joints]
     if missing:
-        raise SceneError(f"scene {str(path)!r} has no robot: joints {', '.join(missing)} are missing")
+        raise SceneError(
+            f"scene {str(path)!r} has no robot: joints {', '.join(missing)} are missing"
+        )
 
     pick_object = pick_object or _custom_text(model, "pick_object")
     place_target = place_target or _custom_text(model, "place_target")
