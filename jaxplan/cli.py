@@ -88,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="jaxplan",
         description="JAX batch trajectory optimisation for one-step pick-and-place (Toyota HSR).",
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True)
     summary = sub.add_parser(
         "summary",
         help="load the robot and a scene, print a summary and check the forward kinematics",
