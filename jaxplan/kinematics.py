@@ -61,22 +61,25 @@ class Robot:
     site_body: tuple[int, ...] = _static()
     """Index into ``body_names`` of each site's body."""
 
-    body_pos: Float[Array, "B 3"]
-    """Offset of each body in its parent's frame [m]."""
-    body_rot: Float[Array, "B 3 3"]
-    """Rotation of each body in its parent's frame."""
-    joint_axis: Float[Array, "J 3"]
-    """Unit joint axis in the body frame."""
-    joint_anchor: Float[Array, "J 3"]
-    """Joint anchor (MuJoCo ``jnt_pos``) in the body frame [m]."""
-    joint_ref: Float[Array, " J"]
-    """Joint reference value (MuJoCo ``qpos0``) [m or rad]."""
-    coupling_coef: Float[Array, "J 5"]
-    """value = out_ref + sum_k coef[k] * (driver - in_ref)^k; identity for independent joints."""
-    coupling_out_ref: Float[Array, " J"]
-    """Reference of the driven joint in its coupling [m or rad]."""
-    coupling_in_ref: Float[Array, " J"]
-    """Reference of the driving joint in its coupling [m or rad]."""
+    # The model's geometry is static data (nested tuples of floats): FK is traced with these
+    # numbers as constants, so multiplications by the many exact zeros and ones of a kinematic
+    # tree fold away at trace time. A different robot is a different compiled function anyway.
+    body_pos: tuple[tuple[float, ...], ...] = _static()
+    """Offset of each body in its parent's frame, (B, 3) [m]."""
+    body_rot: tuple[tuple[float, ...], ...] = _static()
+    """Rotation of each body in its parent's frame, (B, 9) row-major."""
+    joint_axis: tuple[tuple[float, ...], ...] = _static()
+    """Unit joint axis in the body frame, (J, 3)."""
+    joint_anchor: tuple[tuple[float, ...], ...] = _static()
+    """Joint anchor (MuJoCo ``jnt_pos``) in the body frame, (J, 3) [m]."""
+    joint_ref: tuple[float, ...] = _static()
+    """Joint reference value (MuJoCo ``qpos0``), (J,) [m or rad]."""
+    coupling_coef: tuple[tuple[float, ...], ...] = _static()
+    """(J, 5): value = out_ref + sum_k coef[k] * (driver - in_ref)^k; identity if independent."""
+    coupling_out_ref: tuple[float, ...] = _static()
+    """Reference of the driven joint in its coupling, (J,) [m or rad]."""
+    coupling_in_ref: tuple[float, ...] = _static()
+    """Reference of the driving joint in its coupling, (J,) [m or rad]."""
     site_pos: Float[Array, "S 3"]
     """Site offset in its body's frame [m]."""
     site_rot: Float[Array, "S 3 3"]
@@ -215,14 +218,14 @@ class Robot:
             aux_joint_names=aux_names,
             site_names=tuple(model.site(s).name for s in sites),
             site_body=tuple(local[int(model.site_bodyid[s])] for s in sites),
-            body_pos=f(np.array(model.body_pos[bodies])),
-            body_rot=f(body_rot),
-            joint_axis=f(np.array(model.jnt_axis[joints])),
-            joint_anchor=f(np.array(model.jnt_pos[joints])),
-            joint_ref=f(ref),
-            coupling_coef=f(coef),
-            coupling_out_ref=f(out_ref),
-            coupling_in_ref=f(in_ref),
+            body_pos=_frozen(model.body_pos[bodies]),
+            body_rot=_frozen(body_rot.reshape(-1, 9)),
+            joint_axis=_frozen(model.jnt_axis[joints]),
+            joint_anchor=_frozen(model.jnt_pos[joints]),
+            joint_ref=_frozen(ref),
+            coupling_coef=_frozen(coef),
+            coupling_out_ref=_frozen(out_ref),
+            coupling_in_ref=_frozen(in_ref),
             site_pos=f(np.array(model.site_pos[sites]).reshape(-1, 3)),
             site_rot=f(site_rot),
             q_lower=f(np.array(q_lower)),
@@ -241,6 +244,14 @@ class Robot:
         return np.array([model.jnt_qposadr[model.joint(name).id] for name in self.joint_names])
 
 
+def _frozen(values: np.ndarray):
+    """Nested tuples of Python floats (hashable static data); |x| < 1e-14 snaps to 0."""
+    values = np.where(np.abs(values) < 1e-14, 0.0, np.asarray(values, dtype=np.float64))
+    if values.ndim == 1:
+        return tuple(float(x) for x in values)
+    return tuple(_frozen(row) for row in values)
+
+
 def _is_descendant(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
     while body > 0:
         if body == ancestor:
@@ -255,14 +266,6 @@ def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
     return mat.reshape(3, 3)
 
 
-def _axis_angle_to_mat(axis: Array, angle: Array) -> Array:
-    """Rodrigues' formula for a unit axis."""
-    x, y, z = axis
-    zero = jnp.zeros_like(x)
-    skew = jnp.array([[zero, -z, y], [z, zero, -x], [-y, x, zero]])
-    return jnp.eye(3) + jnp.sin(angle) * skew + (1.0 - jnp.cos(angle)) * (skew @ skew)
-
-
 def _check_q(robot: Robot, q: Array, name: str = "q") -> None:
     if q.ndim == 0 or q.shape[-1] != robot.num_q:
         raise ConfigurationError(
@@ -271,72 +274,229 @@ def _check_q(robot: Robot, q: Array, name: str = "q") -> None:
         )
 
 
-def _batched(fn):
-    """Lift ``fn(robot, q, aux, *rest)`` written for one configuration to any leading batch shape."""
+def _broadcast_aux(robot: Robot, q: Array, aux) -> Array:
+    """``aux`` (default ``robot.aux_default``) checked and broadcast to q's batch shape."""
+    if aux is None:
+        aux = robot.aux_default
+    aux = jnp.asarray(aux, dtype=q.dtype if jnp.issubdtype(q.dtype, jnp.floating) else None)
+    if aux.shape[-1:] != (len(robot.aux_joint_names),):
+        raise ConfigurationError(
+            f"aux must have {len(robot.aux_joint_names)} entries in its last axis "
+            f"({', '.join(robot.aux_joint_names)}); got shape {tuple(aux.shape)}"
+        )
+    return jnp.broadcast_to(aux, (*q.shape[:-1], aux.shape[-1]))
+
+
+def _batched(fn, native: bool = False):
+    """Lift ``fn(robot, q, aux, *rest)`` written for one configuration to any leading batch shape
+    (``native``: ``fn`` already broadcasts over a leading batch axis, so no vmap is needed)."""
 
     @functools.wraps(fn)
     def wrapper(robot: Robot, q, aux=None, *rest):
         q = jnp.asarray(q)
         _check_q(robot, q)
         batch = q.shape[:-1]
-        if aux is None:
-            aux = robot.aux_default
-        aux = jnp.asarray(aux, dtype=q.dtype if jnp.issubdtype(q.dtype, jnp.floating) else None)
-        if aux.shape[-1:] != (len(robot.aux_joint_names),):
-            raise ConfigurationError(
-                f"aux must have {len(robot.aux_joint_names)} entries in its last axis "
-                f"({', '.join(robot.aux_joint_names)}); got shape {tuple(aux.shape)}"
-            )
-        aux = jnp.broadcast_to(aux, (*batch, aux.shape[-1]))
-        flat = jax.vmap(lambda qi, ai: fn(robot, qi, ai, *rest))(
-            q.reshape(-1, robot.num_q), aux.reshape(-1, aux.shape[-1])
-        )
+        aux = _broadcast_aux(robot, q, aux)
+        one = (lambda qi, ai: fn(robot, qi, ai, *rest)) if native else None
+        lifted = one if native else jax.vmap(lambda qi, ai: fn(robot, qi, ai, *rest))
+        flat = lifted(q.reshape(-1, robot.num_q), aux.reshape(-1, aux.shape[-1]))
         return jax.tree_util.tree_map(lambda x: x.reshape(*batch, *x.shape[1:]), flat)
 
     return wrapper
 
 
+def _joint_value_list(robot: Robot, q: Array, aux: Array) -> list[Array]:
+    """Value of every robot joint (``joint_names`` order) as a list of arrays of the batch shape,
+    for ``q`` (..., N) and ``aux`` (..., A)."""
+    drivers = [q[..., k] for k in range(q.shape[-1])] + [
+        aux[..., k].astype(q.dtype) for k in range(aux.shape[-1])
+    ]
+    values = []
+    for j, src in enumerate(robot.joint_driver):
+        x = _add(drivers[src], -robot.coupling_in_ref[j])
+        value, power = _add(robot.coupling_out_ref[j], robot.coupling_coef[j][0]), 1.0
+        for coef in robot.coupling_coef[j][1:]:
+            power = _mul(power, x)
+            value = _add(value, _mul(coef, power))
+        values.append(value)
+    return values
+
+
 def _joint_values(robot: Robot, q: Array, aux: Array) -> Array:
-    """Value of every robot joint (``joint_names`` order) for one ``q`` and ``aux``."""
-    drivers = jnp.concatenate([q, aux.astype(q.dtype)])[jnp.array(robot.joint_driver, dtype=int)]
-    x = drivers - robot.coupling_in_ref
-    powers = jnp.stack([jnp.ones_like(x), x, x**2, x**3, x**4], axis=-1)
-    return robot.coupling_out_ref + jnp.sum(robot.coupling_coef * powers, axis=-1)
+    """Value of every robot joint (``joint_names`` order), shape (..., J)."""
+    values = _joint_value_list(robot, q, aux)
+    return jnp.stack([jnp.broadcast_to(v, q.shape[:-1]).astype(q.dtype) for v in values], axis=-1)
+
+
+# FK is traced on scalars: a rotation is three columns of three entries, each entry either a
+# Python float (a constant of the model) or an array of the batch shape. Products with constant
+# 0 and +-1 vanish at trace time, and every remaining operation is elementwise over the batch, so
+# XLA fuses the tree into a few loops (batched 3x3 matmuls neither fold nor fuse).
+def _mul(a, b):
+    if isinstance(a, float):
+        if a == 0.0:
+            return 0.0
+        if a == 1.0:
+            return b
+        if a == -1.0:
+            return -b
+    if isinstance(b, float) and not isinstance(a, float):
+        return _mul(b, a)
+    return a * b
+
+
+def _add(a, b):
+    if isinstance(a, float) and a == 0.0:
+        return b
+    if isinstance(b, float) and b == 0.0:
+        return a
+    return a + b
+
+
+def _dot(row, v):
+    return _add(_add(_mul(row[0], v[0]), _mul(row[1], v[1])), _mul(row[2], v[2]))
+
+
+def _rotate(cols, v) -> list:
+    """R @ v for R given by its columns."""
+    return [_dot([cols[0][i], cols[1][i], cols[2][i]], v) for i in range(3)]
+
+
+def _compose(cols, other_cols) -> list:
+    """Columns of R @ M."""
+    return [_rotate(cols, column) for column in other_cols]
+
+
+def _constant_columns(row_major: tuple[float, ...]) -> list:
+    return [[row_major[3 * r + c] for r in range(3)] for c in range(3)]
+
+
+def _hinge_columns(axis: tuple[float, ...], cos, sin) -> list:
+    """Columns of Rot(axis, angle) by Rodrigues' formula, folding the axis' zero entries."""
+    x, y, z = axis
+    one_minus_cos = 1.0 - cos
+    rows = [
+        [_add(cos, _mul(x * x, one_minus_cos)), _add(_mul(x * y, one_minus_cos), _mul(-z, sin)),
+         _add(_mul(x * z, one_minus_cos), _mul(y, sin))],
+        [_add(_mul(x * y, one_minus_cos), _mul(z, sin)), _add(cos, _mul(y * y, one_minus_cos)),
+         _add(_mul(y * z, one_minus_cos), _mul(-x, sin))],
+        [_add(_mul(x * z, one_minus_cos), _mul(-y, sin)), _add(_mul(y * z, one_minus_cos), _mul(x, sin)),
+         _add(cos, _mul(z * z, one_minus_cos))],
+    ]  # fmt: skip
+    return [[rows[r][c] for r in range(3)] for c in range(3)]
+
+
+def _turn(cols, axis: tuple[float, ...], cos, sin) -> list:
+    """Columns of R @ Rot(axis, angle). An axis along +-e_a touches two columns only."""
+    for a in range(3):
+        if axis[a] in (1.0, -1.0) and all(axis[k] == 0.0 for k in range(3) if k != a):
+            s = sin if axis[a] > 0 else -sin
+            u, v = (a + 1) % 3, (a + 2) % 3
+            out = list(cols)
+            out[u] = [_add(_mul(cos, cols[u][i]), _mul(s, cols[v][i])) for i in range(3)]
+            out[v] = [_add(_mul(cos, cols[v][i]), -_mul(s, cols[u][i])) for i in range(3)]
+            return out
+    return _compose(cols, _hinge_columns(axis, cos, sin))
+
+
+def _fk_lists(robot: Robot, q: Array, aux: Array):
+    """Positions (3 entries per body) and rotations (3 columns of 3) for any batch shape."""
+    values = _joint_value_list(robot, q, aux)
+    deltas = [_add(v, -robot.joint_ref[j]) for j, v in enumerate(values)]
+    hinges = [j for j, kind in enumerate(robot.joint_type) if kind == _HINGE]
+    # One cos and one sin per hinge, behind a barrier: XLA would otherwise recompute them in
+    # every fusion that consumes them.
+    trig = {}
+    if hinges:
+        angles = jnp.stack([jnp.broadcast_to(deltas[j], q.shape[:-1]) for j in hinges])
+        cos_all, sin_all = jax.lax.optimization_barrier((jnp.cos(angles), jnp.sin(angles)))
+        trig = {j: (cos_all[i], sin_all[i]) for i, j in enumerate(hinges)}
+    positions: list[list] = []
+    rotations: list[list] = []
+    identity = _constant_columns((1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0))
+    for b, parent in enumerate(robot.body_parent):
+        local = _constant_columns(robot.body_rot[b])
+        if parent < 0:
+            pos, rot = list(robot.body_pos[b]), local
+        else:
+            pos, rot = positions[parent], rotations[parent]
+            pos = [_add(p, d) for p, d in zip(pos, _rotate(rot, robot.body_pos[b]), strict=True)]
+            if local != identity:
+                rot = _compose(rot, local)
+        for j in robot.body_joints[b]:
+            axis, anchor = robot.joint_axis[j], robot.joint_anchor[j]
+            if robot.joint_type[j] == _SLIDE:
+                step = _rotate(rot, axis)
+                pos = [_add(p, _mul(d, deltas[j])) for p, d in zip(pos, step, strict=True)]
+                continue
+            # hinge about its anchor, as mj_kinematics does
+            world_anchor = [_add(p, d) for p, d in zip(pos, _rotate(rot, anchor), strict=True)]
+            rot = _turn(rot, axis, *trig[j])
+            pos = [_add(a, -1.0 * d) if isinstance(d, float) else _add(a, -d)
+                   for a, d in zip(world_anchor, _rotate(rot, anchor), strict=True)]  # fmt: skip
+        positions.append(pos)
+        rotations.append(rot)
+    return positions, rotations
+
+
+def _stack_poses(positions, rotations, batch_shape) -> tuple[Array, Array]:
+    """(…, B, 3) positions and (…, B, 3, 3) rotations from ``_fk_lists``' output. The pieces are
+    stacked batch-last (contiguous copies), then the batch axes moved to the front once."""
+
+    def full(x):
+        return jnp.broadcast_to(x, batch_shape)
+
+    pos = jnp.stack([jnp.stack([full(x) for x in p]) for p in positions])  # (B, 3, ...)
+    rot = jnp.stack(
+        [jnp.stack([jnp.stack([full(x) for x in col]) for col in r], axis=1) for r in rotations]
+    )
+    batch = len(batch_shape)
+    pos = jnp.moveaxis(pos, tuple(range(2, 2 + batch)), tuple(range(batch)))
+    rot = jnp.moveaxis(rot, tuple(range(3, 3 + batch)), tuple(range(batch)))
+    return pos, rot
 
 
 def _fk_one(robot: Robot, q: Array, aux: Array) -> tuple[Array, Array]:
-    values = _joint_values(robot, q, aux)
-    positions, rotations = [], []
-    for b, parent in enumerate(robot.body_parent):
-        if parent < 0:
-            pos, rot = robot.body_pos[b], robot.body_rot[b]
-        else:
-            pos = positions[parent] + rotations[parent] @ robot.body_pos[b]
-            rot = rotations[parent] @ robot.body_rot[b]
-        for j in robot.body_joints[b]:
-            delta = values[j] - robot.joint_ref[j]
-            if robot.joint_type[j] == _SLIDE:
-                pos = pos + (rot @ robot.joint_axis[j]) * delta
-            else:  # hinge about the anchor, as mj_kinematics does
-                anchor = pos + rot @ robot.joint_anchor[j]
-                rot = rot @ _axis_angle_to_mat(robot.joint_axis[j], delta)
-                pos = anchor - rot @ robot.joint_anchor[j]
-        positions.append(pos)
-        rotations.append(rot)
-    return jnp.stack(positions), jnp.stack(rotations)
+    """World positions (B, 3) and rotations (B, 3, 3) of every body; any batch shape of q."""
+    return _stack_poses(*_fk_lists(robot, q, aux), q.shape[:-1])
 
 
 @jax.jit
-@_batched
+def _fk_pieces(robot: Robot, q: Array, aux: Array) -> tuple[Array, ...]:
+    positions, rotations = _fk_lists(robot, q, aux)
+    entries = [x for p in positions for x in p] + [x for r in rotations for c in r for x in c]
+    return tuple(jnp.broadcast_to(jnp.asarray(x, q.dtype), q.shape[:-1]) for x in entries)
+
+
+@functools.partial(jax.jit, static_argnames="num_bodies")
+def _assemble_poses(pieces: tuple[Array, ...], num_bodies: int) -> tuple[Array, Array]:
+    flat = jnp.stack(pieces)  # (12 B, n): contiguous copies
+    pos = flat[: 3 * num_bodies].reshape(num_bodies, 3, -1)
+    rot = flat[3 * num_bodies :].reshape(num_bodies, 3, 3, -1)  # body, column, row, batch
+    return jnp.moveaxis(pos, -1, 0), jnp.moveaxis(rot, -1, 0).swapaxes(-1, -2)
+
+
 def forward_kinematics(
     robot: Robot, q: Float[Array, "*batch N"], aux: Float[Array, "*batch A"] | None = None
 ) -> tuple[Float[Array, "*batch B 3"], Float[Array, "*batch B 3 3"]]:
-    """World position and rotation matrix of every body in ``robot.body_names``."""
-    return _fk_one(robot, q, aux)
+    """World position and rotation matrix of every body in ``robot.body_names``.
+
+    Two compiled steps: the tree (one fused program with one output per matrix entry), then one
+    copy into the stacked arrays. Fused into one program, XLA:CPU builds the stacked output
+    several times slower than it computes the tree; inside a caller's jit both simply inline.
+    """
+    q = jnp.asarray(q)
+    _check_q(robot, q)
+    batch = q.shape[:-1]
+    aux = _broadcast_aux(robot, q, aux)
+    flat_q, flat_aux = q.reshape(-1, robot.num_q), aux.reshape(-1, aux.shape[-1])
+    pos, rot = _assemble_poses(_fk_pieces(robot, flat_q, flat_aux), len(robot.body_names))
+    nb = len(robot.body_names)
+    return pos.reshape(*batch, nb, 3), rot.reshape(*batch, nb, 3, 3)
 
 
 @jax.jit
-@_batched
+@functools.partial(_batched, native=True)
 def joint_values(
     robot: Robot, q: Float[Array, "*batch N"], aux: Float[Array, "*batch A"] | None = None
 ) -> Float[Array, "*batch J"]:
