@@ -1,6 +1,13 @@
 """jaxplan: JAX-accelerated batch trajectory optimisation for one-step pick-and-place."""
 
-from .assets import PLANNING_JOINTS, default_scene_xml, hsr_urdf, hsr_xml, planner_limits
+from .assets import (
+    PLANNING_JOINTS,
+    default_scene_xml,
+    hsr_spheres,
+    hsr_urdf,
+    hsr_xml,
+    planner_limits,
+)
 from .errors import ConfigurationError, FrameNotFoundError, JaxplanError, SceneError
 from .kinematics import (
     Robot,
@@ -26,6 +33,7 @@ __all__ = [
     "frame_index",
     "frame_jacobian",
     "frame_pose",
+    "hsr_spheres",
     "hsr_urdf",
     "hsr_xml",
     "joint_values",

@@ -45,6 +45,12 @@ def hsr_urdf() -> Path:
     return models_dir() / "hsr" / "hsr.urdf"
 
 
+def hsr_spheres() -> Path:
+    """The robot's collision spheres and checked self-collision link pairs
+    (written by ``scripts/make_spheres.py``)."""
+    return models_dir() / "hsr" / "spheres.json"
+
+
 def default_scene_xml() -> Path:
     """The paper's pick-and-place scene: table, groceries, shelf, and the robot."""
     return models_dir() / "scenes" / "pick_place.xml"

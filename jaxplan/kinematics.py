@@ -16,15 +16,17 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 from collections.abc import Sequence
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, Bool, Float, Int
 
-from .assets import PLANNING_JOINTS, planner_limits
+from .assets import PLANNING_JOINTS, hsr_spheres, planner_limits
 from .errors import ConfigurationError, FrameNotFoundError
 
 _SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
@@ -94,6 +96,18 @@ class Robot:
     """Planner acceleration limit of each planning joint [m/s^2 or rad/s^2]."""
     aux_default: Float[Array, " A"]
     """Value of each auxiliary joint when no ``aux`` is given [m or rad]."""
+    sphere_body: Int[Array, " S"]
+    """Index into ``body_names`` of each collision sphere's link (``models/hsr/spheres.json``)."""
+    sphere_center: Float[Array, "S 3"]
+    """Collision sphere centres in their link frames [m]."""
+    sphere_radius: Float[Array, " S"]
+    """Collision sphere radii [m]."""
+    sphere_skip_planes: Bool[Array, " S"]
+    """Spheres not checked against planes (the base, which drives on the floor)."""
+    sphere_holds_object: Bool[Array, " S"]
+    """Spheres of the hand that holds a carried object (not checked against it)."""
+    self_pairs: Int[Array, "P 2"]
+    """Sphere index pairs checked for self-collision (from the link pairs that can meet)."""
 
     @property
     def num_q(self) -> int:
@@ -108,6 +122,7 @@ class Robot:
         planning_joints: Sequence[str] = PLANNING_JOINTS,
         qpos: np.ndarray | None = None,
         limits: dict[str, dict[str, float]] | None = None,
+        spheres: str | dict | None = "default",
     ) -> Robot:
         """Extract the subtree rooted at ``root_body`` of a compiled model.
 
@@ -119,6 +134,8 @@ class Robot:
                 ``aux_default`` (default: the model's ``qpos0``, e.g. pass a keyframe's qpos).
             limits: planner velocity/acceleration limits per planning joint (default:
                 ``models/hsr/limits.json``).
+            spheres: the collision-sphere model: a path to a ``spheres.json``, its parsed dict,
+                ``None`` for none, or ``"default"``: ``models/hsr/spheres.json`` where it exists.
         """
         body_names_all = [model.body(i).name for i in range(model.nbody)]
         if root_body not in body_names_all:
@@ -195,6 +212,8 @@ class Robot:
             q_lower.append(model.jnt_range[j, 0] if limited else -np.inf)
             q_upper.append(model.jnt_range[j, 1] if limited else np.inf)
 
+        body_names = tuple(body_names_all[b] for b in bodies)
+        sphere_fields = _sphere_fields(spheres, body_names)
         sites = [s for s in range(model.nsite) if model.site_bodyid[s] in local]
         body_rot = np.stack([_quat_to_mat(model.body_quat[b]) for b in bodies])
         site_rot = (
@@ -233,6 +252,7 @@ class Robot:
             velocity_limit=f(np.array([limits[n]["velocity"] for n in planning_joints])),
             acceleration_limit=f(np.array([limits[n]["acceleration"] for n in planning_joints])),
             aux_default=f(np.array([aux_values[n] for n in aux_names])),
+            **sphere_fields,
         )
 
     def frame_names(self) -> tuple[str, ...]:
@@ -242,6 +262,38 @@ class Robot:
     def qpos_addresses(self, model: mujoco.MjModel) -> np.ndarray:
         """``qpos`` address in ``model`` of each of ``joint_names`` (for comparing with MuJoCo)."""
         return np.array([model.jnt_qposadr[model.joint(name).id] for name in self.joint_names])
+
+
+def _sphere_fields(spheres, body_names: tuple[str, ...]) -> dict[str, Array]:
+    """Robot fields of a sphere model (see ``scripts/make_spheres.py`` for the file format)."""
+    if isinstance(spheres, str) and spheres == "default":
+        path = hsr_spheres()
+        spheres = path if path.is_file() else None
+    if spheres is not None and not isinstance(spheres, dict):
+        spheres = json.loads(Path(spheres).read_text())
+    entries = [] if spheres is None else spheres["spheres"]
+    for entry in entries:
+        if entry["link"] not in body_names:
+            raise FrameNotFoundError("sphere link", entry["link"], body_names)
+    link = np.array([body_names.index(e["link"]) for e in entries], dtype=np.int32)
+    pairs = []
+    for a, b in [] if spheres is None else spheres["self_collision_pairs"]:
+        ia, ib = body_names.index(a), body_names.index(b)
+        pairs += [(i, j) for i in np.flatnonzero(link == ia) for j in np.flatnonzero(link == ib)]
+    skip = set(() if spheres is None else spheres.get("skip_planes", ()))
+    hand = set(() if spheres is None else spheres.get("hand_links", ()))
+    return {
+        "sphere_body": jnp.asarray(link),
+        "sphere_center": jnp.asarray(np.array([e["center"] for e in entries]).reshape(-1, 3)),
+        "sphere_radius": jnp.asarray(np.array([e["radius"] for e in entries], dtype=np.float64)),
+        "sphere_skip_planes": jnp.asarray(
+            np.array([e["link"] in skip for e in entries], dtype=bool)
+        ),
+        "sphere_holds_object": jnp.asarray(
+            np.array([e["link"] in hand for e in entries], dtype=bool)
+        ),
+        "self_pairs": jnp.asarray(np.array(pairs, dtype=np.int32).reshape(-1, 2)),
+    }
 
 
 def _frozen(values: np.ndarray):

@@ -106,8 +106,9 @@
       <body name="torso_lift_link" pos="0 0 0.752" gravcomp="1">
         <inertial pos="-0.038 0 -0.3165" mass="3.42" diaginertia="0.09321 0.09455 0.01219"/>
         <joint name="torso_lift_joint" type="slide" axis="0 0 1" range="0 0.345" armature="0.5"/>
-        <!-- torso: x -0.115 .. 0.039, y +-0.069, z -0.594 .. -0.039 -->
-        <geom name="torso" pos="-0.038 0 -0.3165" size="0.077 0.069 0.2775"/>
+        <!-- torso: x -0.115 .. 0.039, y +-0.069, z -0.594 .. -0.039; only its upper 0.345 m
+             (the torso's travel) can leave the rear column, so the collision box is that part -->
+        <geom name="torso" pos="-0.038 0 -0.2115" size="0.077 0.069 0.1725"/>
 
         <body name="head_pan_link" pos="0 0 0" gravcomp="1">
           <inertial pos="0 0 0" mass="0.1" diaginertia="0.0001 0.0001 0.0001"/>
@@ -135,6 +136,10 @@
   <contact>
     <!-- pairs that overlap by construction or can only meet through joints the planner holds still -->
     <exclude body1="arm_flex_link" body2="wrist_flex_link"/>
+    <!-- the wrist's bounding box meets the upper arm's end 3 mm away from the wrist joint: any
+         conservative approximation of the two always overlaps there, while Toyota's rounded
+         wrist clears the arm -->
+    <exclude body1="arm_flex_link" body2="wrist_roll_link"/>
     <exclude body1="wrist_roll_link" body2="hand_l_finger_link"/>
     <exclude body1="wrist_roll_link" body2="hand_r_finger_link"/>
     <exclude body1="hand_l_finger_link" body2="hand_r_finger_link"/>

@@ -1,0 +1,545 @@
+"""Time parameterisation: a C2 spline through the waypoints, timed as fast as the joint limits allow.
+
+The geometric path is the natural cubic spline ``q(s)`` through the ``K + 1`` waypoints with knots
+at ``s = 0, 1, ..., K`` (second derivative zero at both ends; the same curve as SciPy's
+``CubicSpline(range(K + 1), waypoints, bc_type="natural")``). It is timed by TOPP-RA's
+reachability analysis on a fixed grid of ``points_per_segment`` intervals per segment: a backward
+pass computes the largest reachable path speed at every grid point, a forward pass takes the
+largest admissible path acceleration, and the trajectory starts and ends at rest.
+
+The path acceleration is constant on each grid interval, so ``sdot**2`` is linear there; the
+velocity and acceleration limits are imposed on the whole interval, not only at the grid points:
+both interval ends are constrained, with a margin equal to the exact bound on how far the
+(quadratic) joint velocity and acceleration of a cubic segment can bulge between them. The timed
+trajectory therefore never exceeds a limit at any time, whatever rate it is sampled at, and it
+converges to the time-optimal one as the grid is refined (at 100 points per segment, 0.04-0.4%
+longer than toppra's time-optimal parameterisation of the same path on HSR-like and random paths).
+
+A bound on the Cartesian speed of the palm at one waypoint (grasping on the move) caps the path
+speed at that knot; a bound of 0 stops the robot there (as two-step planning does between its two
+plans). Everything is written for one candidate and batched with ``vmap``; limits, grasp index and
+grasp speed are array leaves, so changing them never recompiles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
+
+from .errors import ConfigurationError
+from .kinematics import Robot, frame_index, frame_jacobian
+
+CONTROL_RATE_HZ = 100.0
+"""The HSR controller's rate, the default rate of ``sample_trajectory`` [Hz]."""
+PALM_FRAME = "hand_palm_link"
+"""The frame whose linear speed the grasp-speed bound limits."""
+_X_MAX = 1e10
+"""Largest squared path speed [1/s^2]; only reached on segments along which nothing moves."""
+_SAMPLE_BLOCK = 128
+"""Default sample counts are rounded up to a multiple of this, to share compiled shapes."""
+
+
+def _static(**kwargs):
+    return dataclasses.field(metadata={"static": True}, **kwargs)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class TimingLimits:
+    """Symmetric joint limits that the timed trajectory keeps. Build it with ``from_robot``."""
+
+    velocity: Float[Array, " N"]
+    """Largest joint speed [m/s or rad/s], positive."""
+    acceleration: Float[Array, " N"]
+    """Largest joint acceleration [m/s^2 or rad/s^2], positive."""
+
+    @classmethod
+    def from_robot(cls, robot: Robot, scale: float = 1.0) -> TimingLimits:
+        """The robot's planner limits (``robot.velocity_limit``, ``robot.acceleration_limit``),
+        times ``scale`` (e.g. 0.9 to leave headroom for tracking)."""
+        if not scale > 0:
+            raise ConfigurationError(f"limit scale must be positive; got {scale}")
+        return cls(
+            velocity=jnp.asarray(robot.velocity_limit) * scale,
+            acceleration=jnp.asarray(robot.acceleration_limit) * scale,
+        )
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Spline:
+    """A piecewise cubic path ``q(s)``, ``s`` in [0, K], one segment per unit of ``s``."""
+
+    coefficients: Float[Array, "*batch K 4 N"]
+    """Segment k is ``c0 + c1*r + c2*r**2 + c3*r**3`` with ``r = s - k`` in [0, 1] [m or rad]."""
+
+    @property
+    def num_segments(self) -> int:
+        """K, the number of segments (one fewer than the waypoints)."""
+        return self.coefficients.shape[-3]
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class TimedPath:
+    """A spline path and its time scaling on a grid of ``K * points_per_segment + 1`` points."""
+
+    points_per_segment: int = _static()
+    """Grid intervals per spline segment; grid point i is at ``s = i / points_per_segment``."""
+    spline: Spline
+    """The geometric path."""
+    sdot: Float[Array, "*batch M"]
+    """Path speed ds/dt at each grid point [1/s]; 0 at both ends."""
+    sddot: Float[Array, "*batch M-1"]
+    """Path acceleration, constant on each grid interval [1/s^2]."""
+    t: Float[Array, "*batch M"]
+    """Time at which the trajectory passes each grid point [s]."""
+    duration: Float[Array, " *batch"]
+    """Total duration [s]."""
+    ok: Bool[Array, " *batch"]
+    """Whether the result is finite (false for non-finite input)."""
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Samples:
+    """A timed trajectory sampled at a fixed rate; samples after the end hold the final state."""
+
+    t: Float[Array, "*batch S"]
+    """Sample times ``i / rate`` [s]."""
+    q: Float[Array, "*batch S N"]
+    """Joint positions [m or rad]."""
+    qd: Float[Array, "*batch S N"]
+    """Joint velocities [m/s or rad/s]."""
+    qdd: Float[Array, "*batch S N"]
+    """Joint accelerations [m/s^2 or rad/s^2]."""
+    count: Int[Array, " *batch"]
+    """Samples that make up the trajectory: up to and including the first at or after its end."""
+
+
+# --- spline ---------------------------------------------------------------------------------
+
+
+def _spline_one(waypoints: Array) -> Array:
+    """Natural cubic spline coefficients (K, 4, N) through (K + 1, N) waypoints, unit knot spacing."""
+    y = waypoints
+    num_segments = y.shape[0] - 1
+    if num_segments == 1:
+        m = jnp.zeros_like(y)
+    else:
+        # M[k-1] + 4 M[k] + M[k+1] = 6 (y[k+1] - 2 y[k] + y[k-1]), M[0] = M[K] = 0
+        size = num_segments - 1
+        ones = jnp.ones(size, dtype=y.dtype)
+        inner = jax.lax.linalg.tridiagonal_solve(
+            ones.at[0].set(0.0),
+            4.0 * ones,
+            ones.at[-1].set(0.0),
+            6.0 * (y[2:] - 2.0 * y[1:-1] + y[:-2]),
+        )
+        m = jnp.pad(inner, ((1, 1), (0, 0)))
+    c1 = y[1:] - y[:-1] - (2.0 * m[:-1] + m[1:]) / 6.0
+    return jnp.stack([y[:-1], c1, 0.5 * m[:-1], (m[1:] - m[:-1]) / 6.0], axis=1)
+
+
+def _eval_segments(coef: Array, seg: Array, r: Array) -> tuple[Array, Array, Array]:
+    """q, dq/ds, d2q/ds2 at local coordinates ``r`` of segments ``seg``."""
+    c = coef[seg]
+    c0, c1, c2, c3 = c[..., 0, :], c[..., 1, :], c[..., 2, :], c[..., 3, :]
+    r = r[..., None]
+    q = c0 + r * (c1 + r * (c2 + r * c3))
+    dq = c1 + r * (2.0 * c2 + 3.0 * r * c3)
+    ddq = 2.0 * c2 + 6.0 * r * c3
+    return q, dq, ddq
+
+
+def _eval_one(coef: Array, s: Array) -> tuple[Array, Array, Array]:
+    seg = jnp.clip(jnp.floor(s), 0, coef.shape[0] - 1).astype(jnp.int32)
+    return _eval_segments(coef, seg, s - seg)
+
+
+def _over_batch(fn, *core_ndims: int):
+    """Apply ``fn`` written for one candidate to every candidate of the leading batch axes of its
+    first argument; argument k has ``core_ndims[k]`` trailing axes of its own and the others
+    broadcast over the batch."""
+
+    def wrapper(*args):
+        first = args[0]
+        batch = first.shape[: first.ndim - core_ndims[0]]
+        flat = []
+        for x, core in zip(args, core_ndims, strict=True):
+            x = jnp.broadcast_to(x, (*batch, *x.shape[x.ndim - core :]))
+            flat.append(x.reshape(-1, *x.shape[len(batch) :]))
+        out = jax.vmap(fn)(*flat)
+        return jax.tree_util.tree_map(lambda x: x.reshape(*batch, *x.shape[1:]), out)
+
+    return wrapper
+
+
+def _check_waypoints(waypoints, num_q: int | None) -> Array:
+    waypoints = jnp.asarray(waypoints)
+    if not jnp.issubdtype(waypoints.dtype, jnp.floating):
+        waypoints = waypoints.astype(jnp.result_type(float))
+    if waypoints.ndim < 2 or waypoints.shape[-2] < 2:
+        raise ConfigurationError(
+            "waypoints must have shape (*batch, K + 1, N) with at least 2 waypoints; "
+            f"got shape {tuple(waypoints.shape)}"
+        )
+    if num_q is not None and waypoints.shape[-1] != num_q:
+        raise ConfigurationError(
+            f"waypoints must have {num_q} joint values in their last axis; "
+            f"got shape {tuple(waypoints.shape)}"
+        )
+    if not isinstance(waypoints, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(waypoints))):
+        raise ConfigurationError("waypoints must be finite; got NaN or inf entries")
+    return waypoints
+
+
+@jax.jit
+def _natural_spline(waypoints: Array) -> Spline:
+    return Spline(_over_batch(_spline_one, 2)(waypoints))
+
+
+def natural_spline(waypoints: Float[ArrayLike, "*batch K+1 N"]) -> Spline:
+    """The natural cubic spline (C2, zero second derivative at the ends) through ``waypoints``,
+    with knots at ``s = 0, 1, ..., K``."""
+    return _natural_spline(_check_waypoints(waypoints, None))
+
+
+@jax.jit
+def evaluate_spline(
+    spline: Spline, s: Float[ArrayLike, "*batch P"]
+) -> tuple[Float[Array, "*batch P N"], Float[Array, "*batch P N"], Float[Array, "*batch P N"]]:
+    """Path position, first and second derivative with respect to ``s`` at path parameters ``s``
+    (clamped segment choice: ``s`` outside [0, K] extrapolates the end segments)."""
+    s = jnp.asarray(s, dtype=spline.coefficients.dtype)
+    return _over_batch(_eval_one, 3, 1)(spline.coefficients, s)
+
+
+# --- time-optimal parameterisation ----------------------------------------------------------
+
+
+def _grid(coef: Array, n: int) -> tuple[Array, Array, Array]:
+    """dq/ds and d2q/ds2 at the M = K n + 1 grid points, and |d3q/ds3| on each of the M - 1
+    intervals."""
+    num_segments = coef.shape[0]
+    i = np.arange(num_segments * n + 1)
+    seg = np.minimum(i // n, num_segments - 1)
+    r = (i - seg * n) / n
+    _, dq, ddq = _eval_segments(coef, jnp.asarray(seg), jnp.asarray(r, dtype=coef.dtype))
+    jerk = jnp.abs(6.0 * coef[:, 3])[jnp.asarray(np.arange(num_segments * n) // n)]
+    return dq, ddq, jerk
+
+
+def _palm_speed_cap(
+    robot: Robot, coef: Array, grasp_index: Array, grasp_speed: Array, palm_frame: str
+) -> Array:
+    """Largest squared path speed at each knot (K + 1,) that keeps the palm within
+    ``grasp_speed`` at knot ``grasp_index``; inf at the other knots."""
+    q_knots = jnp.concatenate([coef[:, 0], jnp.sum(coef[-1:], axis=1)])
+    dq_knots = jnp.concatenate(
+        [coef[:, 1], (coef[-1, 1] + 2.0 * coef[-1, 2] + 3.0 * coef[-1, 3])[None]]
+    )
+    jac = frame_jacobian(robot, q_knots, palm_frame)[:, :3, :]
+    palm_per_sdot_sq = jnp.sum(jnp.einsum("kij,kj->ki", jac, dq_knots) ** 2, axis=-1)
+    tiny = jnp.finfo(coef.dtype).tiny
+    cap = jnp.where(
+        grasp_speed > 0, grasp_speed**2 / jnp.maximum(palm_per_sdot_sq, tiny), 0.0
+    ).astype(coef.dtype)
+    knots = jnp.arange(q_knots.shape[0])
+    return jnp.where(knots == grasp_index, cap, jnp.inf)
+
+
+def _time_one(
+    robot: Robot,
+    waypoints: Array,
+    limits: TimingLimits,
+    grasp_index: Array,
+    grasp_speed: Array,
+    n: int,
+    palm_frame: str,
+):
+    """Time-optimal rest-to-rest scaling of the spline through one candidate's waypoints."""
+    dtype = waypoints.dtype
+    coef = _spline_one(waypoints)
+    dq, ddq, jerk = _grid(coef, n)
+    delta = 1.0 / n
+    two_delta = 2.0 * delta
+    vlim = limits.velocity.astype(dtype)
+    alim = limits.acceleration.astype(dtype)
+
+    # Velocity: on interval i, |dq_j(s)| <= max of its ends + |d3q_j| delta^2 / 8 (dq_j is
+    # quadratic) and sdot^2 is linear, so bounding sdot^2 at both ends bounds the interval.
+    dq_bound = jnp.maximum(jnp.abs(dq[:-1]), jnp.abs(dq[1:])) + jerk * (delta**2 / 8.0)
+    x_interval = jnp.min(
+        jnp.where(dq_bound > 0, vlim**2 / jnp.where(dq_bound > 0, dq_bound, 1.0) ** 2, jnp.inf),
+        axis=-1,
+    )
+    inf = jnp.full((1,), jnp.inf, dtype)
+    x_bound = jnp.minimum(jnp.concatenate([x_interval, inf]), jnp.concatenate([inf, x_interval]))
+    cap = (
+        jnp.full(x_bound.shape, jnp.inf, dtype)
+        .at[::n]
+        .set(_palm_speed_cap(robot, coef, grasp_index, grasp_speed, palm_frame))
+    )
+    x_bound = jnp.minimum(jnp.minimum(x_bound, cap), _X_MAX).at[-1].set(0.0)
+
+    # Acceleration on interval i (x = sdot^2 at its start, u = sddot on it): the joint
+    # acceleration g(s) = dq(s) u + ddq(s) x(s) is quadratic in s with g'' = 5 u d3q, so
+    # |g| <= a on the interval if |g| + gamma |u| <= a at both ends, gamma = 5/8 delta^2 |d3q|.
+    # Each end e gives |(alpha_e +- gamma) u + beta_e x| <= a: rows |P u + Q x| <= a.
+    gamma = (5.0 / 8.0) * delta**2 * jerk
+    alpha = jnp.concatenate([dq[:-1], dq[1:] + two_delta * ddq[1:]], axis=-1)
+    beta = jnp.concatenate([ddq[:-1], ddq[1:]], axis=-1)
+    gamma = jnp.concatenate([gamma, gamma], axis=-1)
+    p = jnp.concatenate([alpha + gamma, alpha - gamma], axis=-1)
+    q = jnp.concatenate([beta, beta], axis=-1)
+    a = jnp.tile(alim, 4)
+    # Normalised: upper bound |P| u + Qn x <= a, lower bound -|P| u - Qn x <= a.
+    qn = jnp.where(p >= 0, q, -q)
+    pa = jnp.abs(p)
+
+    def backward(hi_next, row):
+        """Largest controllable sdot^2 at point i (Fourier-Motzkin on the (x, u) polygon)."""
+        pa_i, qn_i, bound_i = row
+        # lower row m against upper row n: x (Qn_n |P_m| - Qn_m |P_n|) <= a_n |P_m| + a_m |P_n|
+        c_pair = qn_i[None, :] * pa_i[:, None] - qn_i[:, None] * pa_i[None, :]
+        d_pair = a[None, :] * pa_i[:, None] + a[:, None] * pa_i[None, :]
+        # lower row m against x + 2 delta u <= hi_next; u >= -x / (2 delta) against upper row n
+        c_reach = jnp.concatenate([pa_i - two_delta * qn_i, two_delta * qn_i - pa_i])
+        d_reach = jnp.concatenate([two_delta * a + hi_next * pa_i, two_delta * a])
+        c = jnp.concatenate([c_pair.ravel(), c_reach])
+        d = jnp.concatenate([d_pair.ravel(), d_reach])
+        hi = jnp.minimum(bound_i, jnp.min(jnp.where(c > 0, d / jnp.where(c > 0, c, 1.0), jnp.inf)))
+        return hi, hi
+
+    _, hi = jax.lax.scan(backward, x_bound[-1], (pa, qn, x_bound[:-1]), reverse=True)
+    hi = jnp.concatenate([hi, x_bound[-1:]])
+
+    def forward(x, row):
+        """Largest admissible path acceleration from sdot^2 = x (greedy, as TOPP-RA)."""
+        pa_i, qn_i, hi_next = row
+        safe = jnp.where(pa_i > 0, pa_i, 1.0)
+        u_upper = jnp.where(pa_i > 0, (a - qn_i * x) / safe, jnp.inf)
+        u_lower = jnp.where(pa_i > 0, -(a + qn_i * x) / safe, -jnp.inf)
+        u = jnp.minimum(jnp.min(u_upper), (hi_next - x) / two_delta)
+        # x is controllable, so u >= every lower bound up to rounding; keep it so
+        u = jnp.maximum(u, jnp.maximum(jnp.max(u_lower), -x / two_delta))
+        x_next = jnp.clip(x + two_delta * u, 0.0, hi_next)
+        return x_next, x_next
+
+    _, x_rest = jax.lax.scan(forward, jnp.zeros((), dtype), (pa, qn, hi[1:]))
+    x = jnp.concatenate([jnp.zeros((1,), dtype), x_rest])
+    sdot = jnp.sqrt(x)
+    sddot = (x[1:] - x[:-1]) / two_delta
+    dt = two_delta / (sdot[:-1] + sdot[1:])
+    t = jnp.concatenate([jnp.zeros((1,), dtype), jnp.cumsum(dt)])
+    duration = t[-1]
+    ok = jnp.isfinite(duration) & jnp.all(jnp.isfinite(coef))
+    return coef, sdot, sddot, t, duration, ok
+
+
+@functools.partial(jax.jit, static_argnames=("points_per_segment", "palm_frame"))
+def _time_parameterize_batch(
+    robot: Robot,
+    waypoints: Array,
+    limits: TimingLimits,
+    grasp_index: Array,
+    grasp_speed: Array,
+    points_per_segment: int,
+    palm_frame: str,
+) -> TimedPath:
+    """One compiled call for a flat batch (B, K + 1, N) of candidates."""
+
+    def one(w, i, v):
+        return _time_one(robot, w, limits, i, v, points_per_segment, palm_frame)
+
+    coef, sdot, sddot, t, duration, ok = jax.vmap(one)(waypoints, grasp_index, grasp_speed)
+    return TimedPath(points_per_segment, Spline(coef), sdot, sddot, t, duration, ok)
+
+
+def _concrete(x) -> bool:
+    return not isinstance(x, jax.core.Tracer)
+
+
+def _check_limits(limits: TimingLimits, num_q: int) -> None:
+    for name in ("velocity", "acceleration"):
+        value = getattr(limits, name)
+        if jnp.shape(value) != (num_q,):
+            raise ConfigurationError(
+                f"{name} limits must have shape ({num_q},); got {tuple(jnp.shape(value))}"
+            )
+        if _concrete(value):
+            bad = np.flatnonzero(~(np.isfinite(value) & (np.asarray(value) > 0)))
+            if bad.size:
+                raise ConfigurationError(
+                    f"{name} limits must be positive and finite; got {np.asarray(value)[bad]} "
+                    f"at joint indices {bad.tolist()}"
+                )
+
+
+def _check_grasp(grasp_index, grasp_speed, num_knots: int) -> None:
+    index, speed = jnp.asarray(grasp_index), jnp.asarray(grasp_speed)
+    if not jnp.issubdtype(index.dtype, jnp.integer):
+        raise ConfigurationError(f"grasp_index must be an integer; got dtype {index.dtype}")
+    if _concrete(index) and np.any((np.asarray(index) < 0) | (np.asarray(index) >= num_knots)):
+        raise ConfigurationError(
+            f"grasp_index must be in [0, {num_knots - 1}] (one of the {num_knots} waypoints); "
+            f"got {np.asarray(index).tolist()}"
+        )
+    if _concrete(speed) and np.any(~(np.asarray(speed) >= 0)):
+        raise ConfigurationError(
+            "grasp_speed must be >= 0 m/s (0 stops at the waypoint, inf is no bound); "
+            f"got {np.asarray(speed).tolist()}"
+        )
+
+
+def _broadcast_batch(name: str, value: Array, batch: tuple[int, ...]) -> Array:
+    try:
+        return jnp.broadcast_to(value, batch)
+    except ValueError:
+        raise ConfigurationError(
+            f"{name} must be a scalar or have the batch shape {batch}; "
+            f"got shape {tuple(value.shape)}"
+        ) from None
+
+
+def time_parameterize(
+    robot: Robot,
+    waypoints: Float[ArrayLike, "*batch K+1 N"],
+    *,
+    limits: TimingLimits | None = None,
+    grasp_index: int | Int[ArrayLike, " *batch"] | None = None,
+    grasp_speed: float | Float[ArrayLike, " *batch"] | None = None,
+    points_per_segment: int = 100,
+    palm_frame: str = PALM_FRAME,
+) -> TimedPath:
+    """Shortest rest-to-rest timing of the natural cubic spline through ``waypoints`` that keeps
+    every joint within ``limits`` at all times.
+
+    Args:
+        robot: the robot (its planner limits are the default ``limits``; its kinematics give the
+            palm speed for the grasp bound).
+        waypoints: joint configurations to pass through, in ``robot.planning_joint_names`` order,
+            with any leading batch shape (one candidate per batch entry).
+        limits: joint velocity and acceleration limits (default ``TimingLimits.from_robot``).
+        grasp_index: waypoint (knot) at which the palm speed is bounded, per candidate or shared;
+            ``None`` for no bound.
+        grasp_speed: the bound on the linear speed of ``palm_frame`` at ``grasp_index`` [m/s];
+            0 stops the robot there; ``inf`` is no bound.
+        points_per_segment: grid intervals per spline segment (static; finer is closer to the
+            time-optimal duration and slower to compute).
+        palm_frame: the body or site whose speed ``grasp_speed`` bounds.
+    """
+    waypoints = _check_waypoints(waypoints, robot.num_q)
+    num_knots = waypoints.shape[-2]
+    batch = waypoints.shape[:-2]
+    limits = TimingLimits.from_robot(robot) if limits is None else limits
+    _check_limits(limits, robot.num_q)
+    if not isinstance(points_per_segment, int | np.integer) or points_per_segment < 2:
+        raise ConfigurationError(
+            f"points_per_segment must be an integer >= 2; got {points_per_segment!r}"
+        )
+    frame_index(robot, palm_frame)
+    if grasp_index is None:
+        if grasp_speed is not None:
+            raise ConfigurationError("grasp_speed needs grasp_index (the waypoint it applies to)")
+        grasp_index, grasp_speed = -1, jnp.inf
+    elif grasp_speed is None:
+        raise ConfigurationError(
+            "grasp_index needs grasp_speed: the palm speed bound there [m/s] (0 stops there)"
+        )
+    else:
+        _check_grasp(grasp_index, grasp_speed, num_knots)
+    grasp_index = _broadcast_batch("grasp_index", jnp.asarray(grasp_index), batch)
+    grasp_speed = _broadcast_batch(
+        "grasp_speed", jnp.asarray(grasp_speed, dtype=waypoints.dtype), batch
+    )
+    flat = waypoints.reshape(-1, num_knots, robot.num_q)
+    size = flat.shape[0]
+    out = _time_parameterize_batch(
+        robot,
+        flat,
+        limits,
+        grasp_index.reshape(size).astype(jnp.int32),
+        grasp_speed.reshape(size),
+        points_per_segment,
+        palm_frame,
+    )
+    return jax.tree_util.tree_map(lambda x: x.reshape(*batch, *x.shape[1:]), out)
+
+
+# --- evaluation and sampling ----------------------------------------------------------------
+
+
+def _evaluate_one(coef, sdot, sddot, t_grid, duration, t, n: int):
+    num_intervals = sddot.shape[0]
+    i = jnp.clip(jnp.searchsorted(t_grid, t, side="right") - 1, 0, num_intervals - 1)
+    tau = jnp.clip(t - t_grid[i], 0.0, t_grid[i + 1] - t_grid[i])
+    u = sddot[i]
+    sd = jnp.maximum(sdot[i] + u * tau, 0.0)
+    s_start = i.astype(coef.dtype) / n
+    s = jnp.clip(s_start + 0.5 * (sdot[i] + sd) * tau, s_start, s_start + 1.0 / n)
+    q, dq, ddq = _eval_one(coef, s)
+    moving = (t <= duration)[..., None]
+    qd = jnp.where(moving, dq * sd[..., None], 0.0)
+    qdd = jnp.where(moving, dq * u[..., None] + ddq * (sd**2)[..., None], 0.0)
+    return q, qd, qdd
+
+
+@jax.jit
+def evaluate_trajectory(
+    timed: TimedPath, t: Float[ArrayLike, "*batch P"]
+) -> tuple[Float[Array, "*batch P N"], Float[Array, "*batch P N"], Float[Array, "*batch P N"]]:
+    """Joint positions, velocities and accelerations at times ``t`` [s] (exact, not
+    interpolated). Before 0 and after the end the robot is at rest at the first or last
+    waypoint; the acceleration is one-sided where it jumps (at grid points)."""
+    coef = timed.spline.coefficients
+    t = jnp.asarray(t, dtype=coef.dtype)
+    n = timed.points_per_segment
+
+    def one(c, sd, sdd, tg, dur, tt):
+        return _evaluate_one(c, sd, sdd, tg, dur, tt, n)
+
+    return _over_batch(one, 3, 1, 1, 1, 0, 1)(
+        coef, timed.sdot, timed.sddot, timed.t, timed.duration, t
+    )
+
+
+@functools.partial(jax.jit, static_argnames="num_samples")
+def _sample(timed: TimedPath, rate: Array, num_samples: int) -> Samples:
+    t = jnp.arange(num_samples, dtype=rate.dtype) / rate
+    t = jnp.broadcast_to(t, (*timed.duration.shape, num_samples))
+    q, qd, qdd = evaluate_trajectory(timed, t)
+    count = jnp.minimum(jnp.ceil(timed.duration * rate).astype(jnp.int32) + 1, num_samples)
+    return Samples(t, q, qd, qdd, count)
+
+
+def sample_trajectory(
+    timed: TimedPath, rate: float = CONTROL_RATE_HZ, num_samples: int | None = None
+) -> Samples:
+    """Sample a timed path at ``rate`` [Hz] (default the controller's 100 Hz): t, q, qd, qdd.
+
+    ``num_samples`` (static) fixes the sample axis; by default it is the longest candidate's
+    count rounded up to a multiple of 128 (so that similar durations share one compiled shape).
+    """
+    if not (isinstance(rate, int | float | np.floating) and math.isfinite(rate) and rate > 0):
+        raise ConfigurationError(f"sample rate must be a positive number of Hz; got {rate!r}")
+    durations = np.asarray(timed.duration)
+    if not np.all(np.isfinite(durations)):
+        raise ConfigurationError("cannot sample a trajectory whose duration is not finite")
+    needed = int(np.ceil(durations.max(initial=0.0) * rate)) + 1
+    if num_samples is None:
+        num_samples = -(-needed // _SAMPLE_BLOCK) * _SAMPLE_BLOCK
+    elif num_samples < needed:
+        raise ConfigurationError(
+            f"num_samples={num_samples} is too few: the longest trajectory "
+            f"({durations.max():.3f} s at {rate:g} Hz) needs {needed}"
+        )
+    dtype = timed.spline.coefficients.dtype
+    return _sample(timed, jnp.asarray(rate, dtype=dtype), int(num_samples))

@@ -1,0 +1,311 @@
+"""Time parameterisation: the spline against SciPy, durations against toppra's time-optimal
+parameterisation of the same path, limits at 1 kHz, the 100 Hz samples, batching, the grasp-speed
+bound and input errors."""
+
+import logging
+
+import jax
+import numpy as np
+import pytest
+import scipy.interpolate
+
+import jaxplan
+from jaxplan import timing
+
+ta = pytest.importorskip("toppra")
+logging.getLogger("toppra").setLevel(logging.WARNING)
+
+PICK = 2
+"""Index of the pick waypoint in the HSR-like paths."""
+HSR_PATHS = {
+    # start, pre-grasp above the table, pick, lift away, place at the shelf
+    "table_to_shelf": [
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.57, 0.0],
+        [0.3, 0.0, 0.0, 0.1, -1.2, 0.0, -0.4, 0.0],
+        [0.4, 0.05, 0.0, 0.12, -1.5, 0.0, -0.1, 0.0],
+        [0.35, 0.1, 0.5, 0.3, -1.2, 0.0, -0.3, 0.0],
+        [0.3, 0.6, 1.57, 0.6, -0.5, 0.0, -1.0, 0.0],
+    ],
+    # a low pick to the side, then turning round to place behind the start
+    "turn_around": [
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.57, 0.0],
+        [0.5, -0.2, -0.4, 0.05, -1.0, 0.3, -0.6, 0.5],
+        [0.55, -0.25, -0.45, 0.02, -1.8, 0.0, 0.2, 0.0],
+        [0.2, 0.2, 1.0, 0.3, -0.8, 0.0, -0.8, 0.0],
+        [-0.2, 0.8, 2.0, 0.45, -0.6, 0.0, -0.9, 1.57],
+    ],
+}
+RANDOM_SEEDS = (0, 1, 2)
+NUM_WAYPOINTS = 5
+
+
+def random_path(robot: jaxplan.Robot, seed: int) -> np.ndarray:
+    """Waypoints uniform in the joint limits; base within 1 m and yaw within pi of the origin."""
+    lower = np.where(np.isfinite(robot.q_lower), robot.q_lower, [-1.0, -1.0, -np.pi, 0, 0, 0, 0, 0])
+    upper = np.where(np.isfinite(robot.q_upper), robot.q_upper, [1.0, 1.0, np.pi, 0, 0, 0, 0, 0])
+    return np.random.default_rng(seed).uniform(lower, upper, size=(NUM_WAYPOINTS, robot.num_q))
+
+
+@pytest.fixture(scope="module")
+def paths(robot) -> dict[str, np.ndarray]:
+    named = {name: np.array(w) for name, w in HSR_PATHS.items()}
+    named.update({f"random_{seed}": random_path(robot, seed) for seed in RANDOM_SEEDS})
+    return named
+
+
+@pytest.fixture(scope="module")
+def batch(paths) -> np.ndarray:
+    return np.stack(list(paths.values()))
+
+
+@pytest.fixture(scope="module")
+def timed(robot, batch) -> timing.TimedPath:
+    return timing.time_parameterize(robot, batch)
+
+
+@pytest.fixture(scope="module")
+def limits(robot) -> tuple[np.ndarray, np.ndarray]:
+    return np.asarray(robot.velocity_limit), np.asarray(robot.acceleration_limit)
+
+
+def toppra_duration(waypoints: np.ndarray, vlim: np.ndarray, alim: np.ndarray) -> float:
+    """toppra's time-optimal rest-to-rest duration of the same natural spline, 200 grid points
+    per segment."""
+    knots = np.arange(len(waypoints), dtype=float)
+    path = ta.SplineInterpolator(knots, waypoints, bc_type="natural")
+    instance = ta.algorithm.TOPPRA(
+        [
+            ta.constraint.JointVelocityConstraint(np.stack([-vlim, vlim], axis=1)),
+            ta.constraint.JointAccelerationConstraint(np.stack([-alim, alim], axis=1)),
+        ],
+        path,
+        gridpoints=np.linspace(0.0, knots[-1], 200 * int(knots[-1]) + 1),
+        parametrizer="ParametrizeConstAccel",
+    )
+    trajectory = instance.compute_trajectory(0.0, 0.0)
+    assert trajectory is not None, "toppra found no parameterisation"
+    return float(trajectory.duration)
+
+
+def palm_speed(robot, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    jac = np.asarray(jaxplan.frame_jacobian(robot, q, "hand_palm_link"))[..., :3, :]
+    return np.linalg.norm(np.einsum("...ij,...j->...i", jac, qd), axis=-1)
+
+
+# --- spline ---------------------------------------------------------------------------------
+
+
+def test_spline_is_scipys_natural_spline_through_the_waypoints_and_c2(batch):
+    spline = timing.natural_spline(batch)
+    num_segments = NUM_WAYPOINTS - 1
+    assert spline.coefficients.shape == (len(batch), num_segments, 4, 8)
+    knots = np.arange(NUM_WAYPOINTS, dtype=float)
+    q, _, ddq = (np.asarray(x) for x in timing.evaluate_spline(spline, knots))
+    np.testing.assert_allclose(q, batch, atol=1e-12)
+    np.testing.assert_allclose(ddq[:, [0, -1]], 0.0, atol=1e-12)  # natural ends
+
+    s = np.linspace(0.0, num_segments, 401)
+    values = [np.asarray(x) for x in timing.evaluate_spline(spline, s)]
+    for path, w in enumerate(batch):
+        reference = scipy.interpolate.CubicSpline(knots, w, bc_type="natural")
+        toppra_path = ta.SplineInterpolator(knots, w, bc_type="natural")
+        for order in range(3):
+            np.testing.assert_allclose(values[order][path], reference(s, order), atol=1e-10)
+            np.testing.assert_allclose(values[order][path], toppra_path(s, order), atol=1e-10)
+
+    # C2 by finite differences: one-sided differences from the left and from the right of each
+    # interior knot (and inside the segments) agree with the analytic derivatives
+    h = 1e-6
+    s = np.concatenate([knots[1:-1], np.linspace(0.05, num_segments - 0.05, 9)])
+    q0, dq0, ddq0 = (np.asarray(x) for x in timing.evaluate_spline(spline, s))
+    for side in (h, -h):
+        q1, dq1, _ = (np.asarray(x) for x in timing.evaluate_spline(spline, s + side))
+        np.testing.assert_allclose((q1 - q0) / side, dq0, atol=1e-5)
+        np.testing.assert_allclose((dq1 - dq0) / side, ddq0, atol=1e-4)
+
+
+# --- duration and limits --------------------------------------------------------------------
+
+
+def test_duration_within_10_percent_of_toppra(paths, timed, limits):
+    ratios = {}
+    for name, duration in zip(paths, np.asarray(timed.duration), strict=True):
+        ratios[name] = duration / toppra_duration(paths[name], *limits)
+    print("duration / toppra:", {k: round(float(v), 4) for k, v in ratios.items()})
+    assert np.all(np.asarray(timed.ok))
+    for name, ratio in ratios.items():
+        # toppra is time-optimal on its grid: much faster would mean a limit is broken
+        assert 0.99 <= ratio <= 1.10, f"{name}: {ratio:.4f}"
+
+
+def test_limits_hold_at_1khz_and_are_reached(batch, timed, limits):
+    vlim, alim = limits
+    samples = timing.sample_trajectory(timed, rate=1000.0)
+    qd, qdd = np.asarray(samples.qd), np.asarray(samples.qdd)
+    assert np.abs(qd / vlim).max() <= 1.0 + 1e-9
+    assert np.abs(qdd / alim).max() <= 1.0 + 1e-9
+    # time-optimal: every trajectory runs at a limit somewhere
+    usage = np.maximum(np.abs(qd / vlim).max(axis=(1, 2)), np.abs(qdd / alim).max(axis=(1, 2)))
+    assert np.all(usage >= 0.999), usage
+
+    # between the samples too: dense random times on the first two candidates
+    t = (
+        np.random.default_rng(0).uniform(0.0, 1.0, size=(2, 20000))
+        * np.asarray(timed.duration[:2])[:, None]
+    )
+    two = jax.tree_util.tree_map(lambda x: x[:2], timed)
+    _, qd, qdd = (np.asarray(x) for x in timing.evaluate_trajectory(two, t))
+    assert np.abs(qd / vlim).max() <= 1.0 + 1e-9
+    assert np.abs(qdd / alim).max() <= 1.0 + 1e-9
+
+
+def test_samples_at_100hz_are_consistent(batch, timed, limits):
+    _, alim = limits
+    samples = timing.sample_trajectory(timed)
+    t, q, qd, qdd = (np.asarray(x) for x in (samples.t, samples.q, samples.qd, samples.qdd))
+    count = np.asarray(samples.count)
+    h = 1.0 / timing.CONTROL_RATE_HZ
+    np.testing.assert_allclose(np.diff(t, axis=-1), h, atol=1e-12)
+    duration = np.asarray(timed.duration)
+    np.testing.assert_array_equal(count, np.ceil(duration / h).astype(int) + 1)
+    assert np.all(t[np.arange(len(t)), count - 1] >= duration)
+    assert np.all(t[np.arange(len(t)), count - 2] < duration)
+    for path in range(len(batch)):
+        end = count[path]
+        np.testing.assert_allclose(q[path, 0], batch[path, 0], atol=1e-12)
+        np.testing.assert_allclose(q[path, end - 1 :] - batch[path, -1], 0.0, atol=1e-9)
+        np.testing.assert_allclose(qd[path, [0, -1]], 0.0, atol=1e-12)
+        # qd is alim-Lipschitz, so a central difference of q is within alim h / 2 of it
+        fd_q = (q[path, 2:end] - q[path, : end - 2]) / (2 * h)
+        assert np.all(np.abs(fd_q - qd[path, 1 : end - 1]) <= alim * h / 2 + 1e-9)
+        # qdd jumps at the grid points; away from them a central difference of qd matches it
+        fd_qd = (qd[path, 2:end] - qd[path, : end - 2]) / (2 * h)
+        close = np.all(np.abs(fd_qd - qdd[path, 1 : end - 1]) <= 0.02 * alim, axis=-1)
+        assert close.mean() >= 0.9, close.mean()
+
+    # qd is the integral of qdd: each 10 ms step against the trapezoid rule on a 20 kHz grid
+    fine = 200
+    dense_t = t[:, :-1, None] + np.linspace(0.0, h, fine + 1)
+    two = jax.tree_util.tree_map(lambda x: x[:2], timed)
+    _, _, dense_qdd = (
+        np.asarray(x) for x in timing.evaluate_trajectory(two, dense_t[:2].reshape(2, -1))
+    )
+    dense_qdd = dense_qdd.reshape(2, t.shape[1] - 1, fine + 1, -1)
+    integral = np.trapezoid(dense_qdd, dx=h / fine, axis=2)
+    np.testing.assert_allclose(np.diff(qd[:2], axis=1), integral, atol=2 * alim.max() * h / fine)
+
+
+# --- batching and compilation ---------------------------------------------------------------
+
+
+def test_batch_equals_single_candidates_and_numbers_do_not_recompile(robot, batch, timed):
+    single = timing.time_parameterize(robot, batch[1])
+    for name in ("sdot", "sddot", "t", "duration"):
+        np.testing.assert_allclose(getattr(single, name), getattr(timed, name)[1], rtol=1e-12)
+    np.testing.assert_allclose(single.spline.coefficients, timed.spline.coefficients[1], atol=1e-14)
+
+    compiled = timing._time_parameterize_batch._cache_size()
+    slower = timing.time_parameterize(
+        robot,
+        batch + 0.01,
+        limits=timing.TimingLimits.from_robot(robot, scale=0.5),
+        grasp_index=np.array([1, 2, 3, 2, 1]),
+        grasp_speed=0.05,
+    )
+    assert timing._time_parameterize_batch._cache_size() == compiled
+    assert np.all(np.asarray(slower.duration) > np.asarray(timed.duration))
+
+
+# --- grasp on the move ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("bound", [0.05, 0.0])
+def test_grasp_speed_bound_slows_the_palm_just_enough(robot, paths, limits, bound):
+    w = paths["table_to_shelf"]
+    n = 100
+    free = timing.time_parameterize(robot, w)
+    bounded = timing.time_parameterize(robot, w, grasp_index=PICK, grasp_speed=bound)
+    loose = timing.time_parameterize(robot, w, grasp_index=PICK, grasp_speed=10.0)
+
+    def palm_speed_at_pick(tp):
+        t_pick = np.asarray(tp.t)[PICK * n]
+        q, qd, _ = (np.asarray(x) for x in timing.evaluate_trajectory(tp, np.array([t_pick])))
+        np.testing.assert_allclose(q[0], w[PICK], atol=1e-9)  # it passes the pick waypoint
+        return float(palm_speed(robot, q[0], qd[0])), qd[0]
+
+    free_speed, _ = palm_speed_at_pick(free)
+    speed, qd = palm_speed_at_pick(bounded)
+    assert free_speed > 0.05  # the bound is active
+    assert speed <= bound + 1e-12
+    if bound > 0:
+        assert speed >= 0.999 * bound  # not slower than needed there
+    else:
+        np.testing.assert_allclose(qd, 0.0, atol=1e-12)
+        assert float(bounded.sdot[PICK * n]) == 0.0
+    assert float(bounded.duration) >= float(free.duration)
+    np.testing.assert_allclose(loose.duration, free.duration, rtol=1e-12)
+
+    vlim, alim = limits
+    samples = timing.sample_trajectory(bounded, rate=1000.0)
+    assert np.abs(np.asarray(samples.qd) / vlim).max() <= 1.0 + 1e-9
+    assert np.abs(np.asarray(samples.qdd) / alim).max() <= 1.0 + 1e-9
+
+
+def test_stopping_costs_more_than_slowing(robot, paths):
+    w = paths["turn_around"]
+    durations = [
+        float(timing.time_parameterize(robot, w, grasp_index=PICK, grasp_speed=v).duration)
+        for v in (np.inf, 0.1, 0.02, 0.0)
+    ]
+    assert durations == sorted(durations)
+    assert durations[-1] > durations[0]
+
+
+# --- errors ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"waypoints": np.zeros((3, 7))}, r"8 joint values .* got shape \(3, 7\)"),
+        ({"waypoints": np.zeros((1, 8))}, r"at least 2 waypoints; got shape \(1, 8\)"),
+        ({"waypoints": np.zeros(8)}, r"at least 2 waypoints"),
+        ({"waypoints": np.full((3, 8), np.nan)}, r"finite"),
+        ({"grasp_index": 3}, r"grasp_index needs grasp_speed"),
+        ({"grasp_speed": 0.1}, r"grasp_speed needs grasp_index"),
+        ({"grasp_index": 3, "grasp_speed": 0.1}, r"grasp_index must be in \[0, 2\]"),
+        ({"grasp_index": 1, "grasp_speed": -0.1}, r"grasp_speed must be >= 0"),
+        ({"grasp_index": 1.0, "grasp_speed": 0.1}, r"grasp_index must be an integer"),
+        ({"points_per_segment": 1}, r"points_per_segment must be an integer >= 2"),
+    ],
+)
+def test_bad_input_raises_configuration_error(robot, kwargs, message):
+    kwargs = {"waypoints": np.zeros((3, 8)), **kwargs}
+    with pytest.raises(jaxplan.ConfigurationError, match=message):
+        timing.time_parameterize(robot, **kwargs)
+
+
+def test_unknown_palm_frame_lists_the_frames(robot):
+    with pytest.raises(jaxplan.FrameNotFoundError, match=r"frame 'palm' not found; .*hand_palm"):
+        timing.time_parameterize(robot, np.zeros((3, 8)), palm_frame="palm")
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, np.inf, np.nan])
+def test_bad_limits_raise_configuration_error(robot, bad):
+    velocity = np.array(robot.velocity_limit)
+    velocity[3] = bad
+    limits = timing.TimingLimits(velocity, np.asarray(robot.acceleration_limit))
+    with pytest.raises(
+        jaxplan.ConfigurationError, match=r"velocity limits must be positive .*\[3\]"
+    ):
+        timing.time_parameterize(robot, np.zeros((3, 8)), limits=limits)
+    short = timing.TimingLimits(velocity[:7], np.asarray(robot.acceleration_limit))
+    with pytest.raises(jaxplan.ConfigurationError, match=r"shape \(8,\); got \(7,\)"):
+        timing.time_parameterize(robot, np.zeros((3, 8)), limits=short)
+
+
+def test_sampling_errors(robot, timed):
+    with pytest.raises(jaxplan.ConfigurationError, match="positive number of Hz"):
+        timing.sample_trajectory(timed, rate=0.0)
+    with pytest.raises(jaxplan.ConfigurationError, match="num_samples=10 is too few"):
+        timing.sample_trajectory(timed, num_samples=10)
