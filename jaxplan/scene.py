@@ -15,12 +15,15 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 
 from .assets import PLANNING_JOINTS, default_scene_xml
+from .collision import Obstacles, SphereSet, obstacles_from_model
 from .errors import FrameNotFoundError, SceneError
 from .kinematics import Robot
+from .spheres import body_primitives, fit_spheres
 
 START_KEY = "start"
 
@@ -71,6 +74,24 @@ class Scene:
             data.ctrl[:] = key.ctrl
         mujoco.mj_forward(self.model, data)
         return data
+
+    def obstacles(self) -> Obstacles:
+        """Every collidable geom that is not part of the robot (furniture, objects, floor) at the
+        start state, in the planner's obstacle pytree."""
+        return obstacles_from_model(
+            self.model, self.start_data(), exclude_bodies=self.robot.body_names
+        )
+
+    def object_spheres(self, name: str, max_protrusion: float = 0.02) -> SphereSet:
+        """Spheres covering a body's collision geoms, in the body frame (for carrying it)."""
+        body = _lookup(self.model, mujoco.mjtObj.mjOBJ_BODY, "body", name)
+        prims = body_primitives(self.model, body)
+        if not prims:
+            raise SceneError(f"body {name!r} has no collision geometry")
+        fit = fit_spheres(
+            prims, max_protrusion=max_protrusion, sample_spacing=0.005, grid_spacing=0.005
+        )
+        return SphereSet(center=jnp.asarray(fit.centers), radius=jnp.asarray(fit.radii))
 
     def object_names(self) -> tuple[str, ...]:
         """Bodies that carry a free joint (the movable objects)."""

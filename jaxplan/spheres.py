@@ -8,7 +8,8 @@ boxes) with spheres whose protrusion beyond the geometry is bounded:
    most ``max_protrusion`` (radius = depth of the centre + max_protrusion);
 3. greedy set cover: take the candidate that covers the most uncovered samples until all are
    covered, drop the spheres that later ones made redundant; then shrink each radius to the farthest sample it is responsible for, plus
-   ``inflation`` (samples are discrete: the inflation covers the surface between them).
+   ``inflation``; then check on a denser, independent sample set and grow spheres where a
+   point is missed (samples are discrete).
 
 Used by ``scripts/make_spheres.py`` for the robot and by the planner for a grasped object.
 """
@@ -152,7 +153,8 @@ def fit_spheres(
     depth = _union_depth(candidates, prims, samples, sample_spacing)
     keep = depth > 0.0
     candidates, depth = candidates[keep], depth[keep]
-    reach = depth + max_protrusion
+    # leave room for the growth of the final check (a fraction of the sample spacing)
+    reach = depth + max(max_protrusion - 0.25 * sample_spacing, 0.5 * max_protrusion)
 
     covers = _coverage(candidates, reach, samples)
     uncovered = np.ones(len(samples), dtype=bool)
@@ -189,6 +191,18 @@ def fit_spheres(
         ]
     )
     radii = np.minimum(radii, reach[chosen] + inflation)
+    # the samples are discrete: check on a denser, independent set and grow the sphere that
+    # needs the least growth wherever a point is missed
+    check = surface_samples(prims, sample_spacing / 2, seed + 1)
+    for _ in range(10):
+        dist = np.linalg.norm(check[:, None, :] - centers[None, :, :], axis=2)
+        missed = np.all(dist > radii[None], axis=1)
+        if not missed.any():
+            break
+        need = dist[missed] - radii[None]
+        growth = np.full(len(radii), 0.0)
+        np.maximum.at(growth, np.argmin(need, axis=1), need.min(axis=1) + inflation)
+        radii = radii + growth
     used = radii > 0
     centers, radii, sphere_depth = centers[used], radii[used], depth[chosen][used]
 

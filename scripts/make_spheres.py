@@ -42,9 +42,9 @@ from jaxplan.spheres import body_primitives, fit_spheres
 PROTRUSION = {
     "base_link": 0.06,
     "torso_lift_link": 0.05,
-    "head_tilt_link": 0.05,
-    "arm_lift_link": 0.04,
-    "wrist_roll_link": 0.03,
+    "head_tilt_link": 0.06,
+    "arm_lift_link": 0.045,
+    "wrist_roll_link": 0.035,
 }
 DEFAULT_PROTRUSION = 0.02
 SKIP_PLANES = ("base_link",)
