@@ -276,10 +276,7 @@ def _sphere_fields(spheres, body_names: tuple[str, ...]) -> dict[str, Array]:
         if entry["link"] not in body_names:
             raise FrameNotFoundError("sphere link", entry["link"], body_names)
     link = np.array([body_names.index(e["link"]) for e in entries], dtype=np.int32)
-    pairs = []
-    for a, b in [] if spheres is None else spheres["self_collision_pairs"]:
-        ia, ib = body_names.index(a), body_names.index(b)
-        pairs += [(i, j) for i in np.flatnonzero(link == ia) for j in np.flatnonzero(link == ib)]
+    pairs = [] if spheres is None else [tuple(p) for p in spheres["self_collision_sphere_pairs"]]
     skip = set(() if spheres is None else spheres.get("skip_planes", ()))
     hand = set(() if spheres is None else spheres.get("hand_links", ()))
     return {

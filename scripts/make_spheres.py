@@ -9,6 +9,8 @@ Writes ``models/hsr/spheres.json``:
   assistant does: all pairs of links with spheres, less adjacent links (parent and child), less
   the pairs the MJCF excludes, less pairs that never collide (and pairs that always collide)
   over ``--samples`` random configurations of every joint of the robot;
+- ``self_collision_sphere_pairs``: the sphere pairs of those link pairs that came within
+  ``SPHERE_PAIR_RANGE`` of each other in the samples (the others are never near: not checked);
 - ``skip_planes`` (links not checked against planes: the base drives on the floor) and
   ``hand_links`` (links that hold a carried object);
 - ``report``: per link the sphere count, coverage and protrusion; per candidate pair why it was
@@ -44,11 +46,13 @@ PROTRUSION = {
     "torso_lift_link": 0.05,
     "head_tilt_link": 0.06,
     "arm_lift_link": 0.045,
-    "wrist_roll_link": 0.035,
 }
 DEFAULT_PROTRUSION = 0.02
 SKIP_PLANES = ("base_link",)
-HAND_LINKS = ("hand_palm_link", "hand_l_finger_link", "hand_r_finger_link")
+# sphere pairs of checked link pairs that never come this close in the samples are not checked
+SPHERE_PAIR_RANGE = 0.05
+# the links around a held object (the wrist box ends where the palm begins)
+HAND_LINKS = ("wrist_roll_link", "hand_palm_link", "hand_l_finger_link", "hand_r_finger_link")
 
 
 def fit_links(model: mujoco.MjModel, robot: Robot) -> tuple[list[dict], dict]:
@@ -136,15 +140,22 @@ def collision_rates(
         def one(qq, aa):
             pos, rot = _fk_one(robot, qq, aa)
             world = pos[link] + jnp.einsum("sij,sj->si", rot[link], center)
-            d = sphere_pair_clearance(world[flat_i], radius[flat_i], world[flat_j], radius[flat_j])
-            return jax.ops.segment_min(d, owner, num_segments=len(pairs)) < 0.0
+            return sphere_pair_clearance(
+                world[flat_i], radius[flat_i], world[flat_j], radius[flat_j]
+            )
 
-        return jnp.sum(jax.vmap(one)(qb, ab), axis=0)
+        d = jax.vmap(one)(qb, ab)
+        hit = jax.vmap(lambda x: jax.ops.segment_min(x, owner, num_segments=len(pairs)) < 0.0)(d)
+        return jnp.sum(hit, axis=0), jnp.min(d, axis=0)
 
     hits = np.zeros(len(pairs))
+    closest = np.full(len(flat_i), np.inf)
     for start in range(0, len(q), 5000):
-        hits += np.asarray(pair_hits(q[start : start + 5000], aux[start : start + 5000]))
-    return {pair: float(h / len(q)) for pair, h in zip(pairs, hits, strict=True)}
+        h, m = pair_hits(q[start : start + 5000], aux[start : start + 5000])
+        hits += np.asarray(h)
+        closest = np.minimum(closest, np.asarray(m))
+    rates = {pair: float(h / len(q)) for pair, h in zip(pairs, hits, strict=True)}
+    return rates, (flat_i, flat_j, closest)
 
 
 def main() -> None:
@@ -167,7 +178,7 @@ def main() -> None:
     candidates = candidate_pairs(model, bare, links)
     to_test = [p for p, reason in candidates.items() if reason is None]
     q, aux = random_joint_configurations(model, bare, args.samples, args.seed)
-    rates = collision_rates(bare, spheres, to_test, q, aux)
+    rates, (sphere_i, sphere_j, closest) = collision_rates(bare, spheres, to_test, q, aux)
     kept, pair_report = [], {}
     for pair, reason in candidates.items():
         rate = rates.get(pair)
@@ -179,6 +190,15 @@ def main() -> None:
             kept.append(list(pair))
         pair_report[f"{pair[0]} / {pair[1]}"] = {"decision": reason, "collision_rate": rate}
     print(f"self-collision: {len(kept)} of {len(candidates)} link pairs checked")
+    # within the checked link pairs, sphere pairs that never came within SPHERE_PAIR_RANGE
+    kept_set = {tuple(p) for p in kept}
+    link_of = [s["link"] for s in spheres]
+    sphere_pairs = [
+        [int(i), int(j)]
+        for i, j, d in zip(sphere_i, sphere_j, closest, strict=True)
+        if (link_of[i], link_of[j]) in kept_set and d < SPHERE_PAIR_RANGE
+    ]
+    print(f"  {len(sphere_pairs)} sphere pairs came within {SPHERE_PAIR_RANGE} m")
 
     payload = {
         "description": "Collision spheres of the HSR-B (link frames, metres) and the link pairs "
@@ -190,6 +210,7 @@ def main() -> None:
         },
         "spheres": spheres,
         "self_collision_pairs": kept,
+        "self_collision_sphere_pairs": sphere_pairs,
         "skip_planes": list(SKIP_PLANES),
         "hand_links": list(HAND_LINKS),
         "report": {

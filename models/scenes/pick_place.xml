@@ -63,13 +63,14 @@
       <geom name="shelf_side_right" class="furniture" pos="0.395 0 0.675" size="0.005 0.14 0.675" material="shelf"/>
       <geom name="shelf_back" class="furniture" pos="0 0.135 0.675" size="0.39 0.005 0.675" material="shelf"/>
       <!-- the middle of the top rack, at the height of the pick object's centre when it stands there -->
-      <site name="place_target" pos="0 0 1.116" size="0.01" rgba="0 0.8 0 0.6" group="2"/>
+      <!-- +x of the site: the direction the hand moves in to place (into the rack) -->
+      <site name="place_target" pos="0 0 1.131" xyaxes="0 1 0 -1 0 0" size="0.01" rgba="0 0.8 0 0.6" group="2"/>
     </body>
 
     <!-- groceries on the table (top at 0.40): sizes of YCB-like items, boxes for collision -->
-    <body name="juice_box" pos="0.78 0.05 0.465">
+    <body name="juice_box" pos="0.78 0.05 0.48">
       <freejoint name="juice_box_joint"/>
-      <geom name="juice_box" class="grocery" size="0.025 0.04 0.065" mass="0.25" rgba="0.95 0.6 0.1 1"/>
+      <geom name="juice_box" class="grocery" size="0.025 0.04 0.08" mass="0.3" rgba="0.95 0.6 0.1 1"/>
     </body>
     <body name="cracker_box" pos="0.93 -0.22 0.505">
       <freejoint name="cracker_box_joint"/>
@@ -91,7 +92,7 @@
          gripper open, head looking down at the table. ctrl: the 11 position actuators. -->
     <key name="start"
          qpos="0 0 0  0 0 0  -1.57 0  1.24 0.0665 0.0665  0 0 -0.6
-               0.78 0.05 0.465 1 0 0 0
+               0.78 0.05 0.48 1 0 0 0
                0.93 -0.22 0.505 1 0 0 0
                0.80 0.28 0.45 1 0 0 0
                0.95 0.12 0.495 1 0 0 0"

@@ -1,0 +1,478 @@
+"""One-step and two-step pick-and-place planning over many seeds, verified in MuJoCo.
+
+``plan(scene, mode="one-step")`` plans the whole task as one trajectory (the paper: 10
+waypoints, pick pose at waypoint 5, place pose at 10); ``mode="two-step"`` plans a pick
+trajectory (5 waypoints) and then, from each pick result, a place trajectory (5 waypoints) with
+the object in the hand. Every seed is optimised by the augmented-Lagrangian solver in one
+vmapped call; the best seed is the cheapest one that MuJoCo's own collision detection on the real
+geometry confirms (no contact along the waypoints and their straight-line interpolation other
+than the intended ones, poses within 1 mm and 0.01 rad, limits held).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from .collision import attach_object
+from .errors import ConfigurationError, SceneError, choose
+from .grasps import Grasp, grasp_candidates
+from .kinematics import joint_values
+from .problem import PlanningProblem, build_problem, rotation_log
+from .scene import Scene
+from .seeds import ik_restarts, interpolate_seeds, solve_ik, wrap_near
+from .solver import SolverConfig, Status, solve
+
+MODES = ("one-step", "two-step")
+HAND_GEOM_LINKS = ("wrist_roll_link", "hand_palm_link", "hand_l_finger_link", "hand_r_finger_link")
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanConfig:
+    """Planner settings (host-side; the solver's own settings are in ``solver``)."""
+
+    num_waypoints: int = 10
+    """One-step: T, the number of waypoints after the start."""
+    pick_waypoint: int = 5
+    """One-step: the waypoint with the pick pose (the place pose is at T)."""
+    two_step_waypoints: int = 5
+    """Two-step: waypoints of each of the two plans."""
+    interp_points: int = 3
+    """Collision check points between consecutive waypoints (besides the waypoints)."""
+    margin: float = 0.005
+    """Collision margin of the sphere model [m] (the spheres themselves are conservative)."""
+    weights: tuple[float, ...] | None = None
+    """Per-joint weights of the joint-step cost (default: all 1, the paper's plain sum)."""
+    ik_restarts: int = 32
+    """IK restarts per grasp and target."""
+    noise: tuple[float, ...] = (0.03, 0.03, 0.1, 0.03, 0.1, 0.1, 0.1, 0.1)
+    """Std of the Gaussian noise added to seed waypoints, per joint [m, rad]."""
+    verify_candidates: int = 16
+    """At most this many converged seeds (cheapest first) are checked in MuJoCo."""
+    solver: SolverConfig = SolverConfig(
+        outer_iterations=10,
+        inner_iterations=20,
+        pose_penalty=1000.0,
+        collision_penalty=1e4,
+        penalty_growth=3.0,
+    )
+    """Trajectory solver settings."""
+    ik_solver: SolverConfig = SolverConfig(
+        outer_iterations=8, inner_iterations=10, pose_penalty=1000.0
+    )
+    """IK solver settings."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """Every seed's result and the best verified one."""
+
+    mode: str
+    scene: str
+    joint_names: tuple[str, ...]
+    waypoints: np.ndarray
+    """(S, T+1, 8) every seed's waypoints, start included."""
+    status: np.ndarray
+    """(S,) solver status per seed (``Status``), on the sphere model."""
+    cost: np.ndarray
+    """(S,) sum of squared joint steps."""
+    position_error: np.ndarray
+    """(S,) largest palm position error at the pose waypoints [m]."""
+    rotation_error: np.ndarray
+    """(S,) largest palm rotation error [rad]."""
+    min_clearance: np.ndarray
+    """(S,) smallest sphere-model clearance over all check points [m]."""
+    grasp: np.ndarray
+    """(S,) index into ``grasps`` of the grasp each seed uses."""
+    grasps: tuple[Grasp, ...]
+    verified: dict[int, dict]
+    """Seed -> MuJoCo verification report, for the seeds that were checked."""
+    best: int | None
+    """The cheapest verified seed, or None when no seed passed."""
+    pick_waypoint: int
+    place_waypoint: int
+    planning_time_s: float
+
+    @property
+    def success(self) -> bool:
+        return self.best is not None
+
+    @property
+    def best_waypoints(self) -> np.ndarray | None:
+        return None if self.best is None else self.waypoints[self.best]
+
+    def path_length(self, seed: int | None = None) -> float:
+        """Sum of joint-space step norms of a seed's waypoints (default: the best)."""
+        seed = self.best if seed is None else seed
+        if seed is None:
+            return float("nan")
+        return float(np.sum(np.linalg.norm(np.diff(self.waypoints[seed], axis=0), axis=1)))
+
+    def status_names(self) -> list[str]:
+        return [Status(int(s)).name.lower() for s in self.status]
+
+
+# --------------------------------------------------------------------------- the task
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """What a scene asks for, resolved on the host: obstacles, grasps, supports."""
+
+    scene: Scene
+    obstacles: object
+    grasps: tuple[Grasp, ...]
+    object_spheres: object
+    pick_support: str
+    place_support: str
+
+
+def _support_below(obstacles, point: np.ndarray, exclude: str) -> str:
+    """The obstacle directly below a point (the surface an object rests on)."""
+    best, best_gap = None, np.inf
+    for i, name in enumerate(obstacles.names):
+        if obstacles.body_names[i] == exclude or bool(obstacles.is_plane[i]):
+            continue
+        center, rot, half = (
+            np.asarray(x[i]) for x in (obstacles.center, obstacles.rot, obstacles.half)
+        )
+        local = rot.T @ (point - center)
+        if np.all(np.abs(local[:2]) <= half[:2]):
+            gap = local[2] - half[2]
+            if -0.01 <= gap < best_gap:
+                best, best_gap = name, gap
+    if best is None:
+        raise SceneError(f"nothing supports the point {np.round(point, 3).tolist()}")
+    return best
+
+
+def resolve_task(scene: Scene) -> Task:
+    """Grasps, obstacles and support surfaces of a scene's pick-and-place task."""
+    model = scene.model
+    obstacles = scene.obstacles()
+    geoms = [
+        g for g in range(model.ngeom) if model.geom_bodyid[g] == model.body(scene.pick_object).id
+    ]
+    if len(geoms) != 1 or model.geom_type[geoms[0]] != mujoco.mjtGeom.mjGEOM_BOX:
+        raise SceneError(
+            f"pick object {scene.pick_object!r} must be one box geom (its principal axes)"
+        )
+    data = scene.start_data()
+    g = geoms[0]
+    obj_pos, obj_rot = data.geom_xpos[g].copy(), data.geom_xmat[g].reshape(3, 3).copy()
+    half = np.array(model.geom_size[g])
+    place_pos, place_rot = scene.site_pose(scene.place_target)
+    for i in range(len(obstacles)):  # the place target must be free space
+        if obstacles.body_names[i] != scene.pick_object and not bool(obstacles.is_plane[i]):
+            from .collision import point_obstacle_distance
+
+            d = float(point_obstacle_distance(jnp.asarray(place_pos), obstacles)[i])
+            if d < 0:
+                raise SceneError(
+                    f"place target {scene.place_target!r} lies inside obstacle {obstacles.names[i]!r}"
+                )
+    grasps = grasp_candidates(obj_pos, obj_rot, half, scene.q_start[:2], place_pos, place_rot)
+    bottom = obj_pos - np.array([0.0, 0.0, half[2] + 0.001])
+    place_bottom = place_pos - np.array([0.0, 0.0, half[2] + 0.001])
+    return Task(
+        scene=scene,
+        obstacles=obstacles,
+        grasps=tuple(grasps),
+        object_spheres=scene.object_spheres(scene.pick_object),
+        pick_support=_support_below(obstacles, bottom, scene.pick_object),
+        place_support=_support_below(obstacles, place_bottom, scene.pick_object),
+    )
+
+
+# --------------------------------------------------------------------------- problems
+
+
+def _problems(
+    task: Task, grasp: Grasp, config: PlanConfig, q_start: np.ndarray
+) -> dict[str, PlanningProblem]:
+    robot, obstacles, obj = task.scene.robot, task.obstacles, task.scene.pick_object
+    carried = attach_object(task.object_spheres, grasp.palm_T_object)
+    common = dict(interp_points=config.interp_points, margin=config.margin, weights=config.weights)
+    T, p = config.num_waypoints, config.pick_waypoint
+    T2 = config.two_step_waypoints
+    supports = dict(pick_support=task.pick_support, place_support=task.place_support)
+    return {
+        "ik_pick": build_problem(robot, obstacles, q_start, 1, [(1, grasp.pick_pos, grasp.pick_rot)],
+                                 interp_points=0, margin=config.margin, pick_object=obj, pick_waypoint=1),
+        "ik_place": build_problem(robot, obstacles, q_start, 1, [(1, grasp.place_pos, grasp.place_rot)],
+                                  interp_points=0, margin=config.margin, pick_object=obj, carried=carried,
+                                  carry_from=0, **supports),
+        "one-step": build_problem(robot, obstacles, q_start, T,
+                                  [(p, grasp.pick_pos, grasp.pick_rot), (T, grasp.place_pos, grasp.place_rot)],
+                                  pick_object=obj, pick_waypoint=p, carried=carried, carry_from=p,
+                                  **supports, **common),
+        "pick": build_problem(robot, obstacles, q_start, T2, [(T2, grasp.pick_pos, grasp.pick_rot)],
+                              pick_object=obj, pick_waypoint=T2, **common),
+        "place": build_problem(robot, obstacles, q_start, T2, [(T2, grasp.place_pos, grasp.place_rot)],
+                               pick_object=obj, carried=carried, carry_from=0, **supports, **common),
+    }  # fmt: skip
+
+
+def _stack(items):
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *items)
+
+
+_solve_per_seed = jax.jit(jax.vmap(solve, in_axes=(None, 0, 0, None)))
+"""One problem per seed (grasps differ in data, not structure), one compiled call."""
+
+
+def _ik(task: Task, problems, config: PlanConfig, key: str, target: str, rng):
+    """IK solutions per grasp, cheapest first: the converged ones (the best few if none
+    converged), and how many converged."""
+    robot = task.scene.robot
+    out, counts = [], []
+    for grasp, probs in zip(task.grasps, problems, strict=True):
+        pos, rot = (
+            (grasp.pick_pos, grasp.pick_rot)
+            if target == "pick"
+            else (grasp.place_pos, grasp.place_rot)
+        )
+        starts = ik_restarts(robot, pos, rot, config.ik_restarts, rng, float(task.scene.q_start[2]))
+        q, ok, cost = solve_ik(robot, probs[key], starts, config.ik_solver)
+        order = np.argsort(np.where(ok, cost, np.inf))
+        good = order[ok[order]]
+        out.append(q[good] if len(good) else q[order[:2]])
+        counts.append(len(good))
+    return out, np.array(counts)
+
+
+def _pairs(sols_a, sols_b, grasp_of_seed, rng, yaw0):
+    a = np.stack([sols_a[g][rng.integers(len(sols_a[g]))] for g in grasp_of_seed])
+    b = np.stack([sols_b[g][rng.integers(len(sols_b[g]))] for g in grasp_of_seed])
+    a[:, 2] = wrap_near(a[:, 2], yaw0)
+    b[:, 2] = wrap_near(b[:, 2], a[:, 2])
+    return a, b
+
+
+def plan(
+    scene: Scene,
+    mode: str = "one-step",
+    num_seeds: int = 64,
+    key: int | jax.Array = 0,
+    config: PlanConfig | None = None,
+) -> Plan:
+    """Plan a pick-and-place for ``num_seeds`` seeds and return every seed's result."""
+    choose("mode", mode, MODES)
+    if not isinstance(num_seeds, int | np.integer) or num_seeds < 1:
+        raise ConfigurationError(f"num_seeds must be a positive integer; got {num_seeds!r}")
+    config = config or PlanConfig()
+    if not 1 <= config.pick_waypoint < config.num_waypoints:
+        raise ConfigurationError(
+            f"pick_waypoint must be in 1..{config.num_waypoints - 1}; got {config.pick_waypoint}"
+        )
+    seed_int = (
+        int(jax.random.randint(key, (), 0, 2**31 - 1)) if isinstance(key, jax.Array) else int(key)
+    )
+    rng = np.random.default_rng(seed_int)
+    start = time.perf_counter()
+    task = resolve_task(scene)
+    robot, q0 = scene.robot, scene.q_start
+    problems = [_problems(task, g, config, q0) for g in task.grasps]
+    picks, pick_ok = _ik(task, problems, config, "ik_pick", "pick", rng)
+    places, place_ok = _ik(task, problems, config, "ik_place", "place", rng)
+    # seeds go to the grasps in proportion to how reachable both of their poses are
+    weight = np.minimum(pick_ok, place_ok).astype(float) + 1e-3
+    grasp_of_seed = rng.choice(len(task.grasps), size=num_seeds, p=weight / weight.sum())
+    grasp_of_seed[: min(num_seeds, len(task.grasps))] = np.argsort(-weight)[
+        : min(num_seeds, len(task.grasps))
+    ]
+    q_pick, q_place = _pairs(picks, places, grasp_of_seed, rng, float(q0[2]))
+    noise = np.asarray(config.noise)
+
+    if mode == "one-step":
+        T, p = config.num_waypoints, config.pick_waypoint
+        seeds = interpolate_seeds(q0, [(p, q_pick), (T, q_place)], T, noise, rng)
+        batch = _stack([problems[g]["one-step"] for g in grasp_of_seed])
+        result = _solve_per_seed(robot, batch, jnp.asarray(seeds), config.solver)
+        waypoints = np.concatenate(
+            [np.broadcast_to(q0, (num_seeds, 1, 8)), np.asarray(result.waypoints)], axis=1
+        )
+        fields = result
+        pick_wp, place_wp = p, T
+    else:
+        T2 = config.two_step_waypoints
+        seeds = interpolate_seeds(q0, [(T2, q_pick)], T2, noise, rng)
+        batch = _stack([problems[g]["pick"] for g in grasp_of_seed])
+        first = _solve_per_seed(robot, batch, jnp.asarray(seeds), config.solver)
+        q_mid = np.asarray(first.waypoints[:, -1])
+        q_place[:, 2] = wrap_near(q_place[:, 2], q_mid[:, 2])
+        seeds2 = np.stack(
+            [
+                interpolate_seeds(q_mid[s], [(T2, q_place[s : s + 1])], T2, noise, rng)[0]
+                for s in range(num_seeds)
+            ]
+        )
+        batch2 = _stack(
+            [
+                dataclasses.replace(problems[g]["place"], q_start=jnp.asarray(q_mid[s]))
+                for s, g in enumerate(grasp_of_seed)
+            ]
+        )
+        second = _solve_per_seed(robot, batch2, jnp.asarray(seeds2), config.solver)
+        waypoints = np.concatenate(
+            [
+                np.broadcast_to(q0, (num_seeds, 1, 8)),
+                np.asarray(first.waypoints),
+                np.asarray(second.waypoints),
+            ],
+            axis=1,
+        )
+        fields = jax.tree_util.tree_map(
+            lambda a, b: jnp.maximum(a, b), first, second
+        )  # worst of the two plans (status codes: 0 is success)
+        fields = dataclasses.replace(
+            fields,
+            cost=first.cost + second.cost,
+            min_clearance=jnp.minimum(first.min_clearance, second.min_clearance),
+        )
+        pick_wp, place_wp = T2, 2 * T2
+    status = np.asarray(fields.status)
+    cost = np.asarray(fields.cost)
+    verified: dict[int, dict] = {}
+    best = None
+    order = [
+        int(s)
+        for s in np.argsort(np.where(status == Status.CONVERGED, cost, np.inf))
+        if status[s] == Status.CONVERGED
+    ]
+    for s in order[: config.verify_candidates]:
+        report = verify_trajectory(
+            task, waypoints[s], pick_wp, place_wp, task.grasps[grasp_of_seed[s]]
+        )
+        verified[s] = report
+        if report["ok"]:
+            best = s
+            break
+    elapsed = time.perf_counter() - start
+    return Plan(
+        mode=mode,
+        scene=str(scene.path),
+        joint_names=robot.planning_joint_names,
+        waypoints=waypoints,
+        status=status,
+        cost=cost,
+        position_error=np.asarray(fields.position_error),
+        rotation_error=np.asarray(fields.rotation_error),
+        min_clearance=np.asarray(fields.min_clearance),
+        grasp=grasp_of_seed,
+        grasps=task.grasps,
+        verified=verified,
+        best=best,
+        pick_waypoint=pick_wp,
+        place_waypoint=place_wp,
+        planning_time_s=elapsed,
+    )
+
+
+# --------------------------------------------------------------------------- verification
+
+
+def verify_trajectory(
+    task: Task,
+    waypoints: np.ndarray,
+    pick_waypoint: int,
+    place_waypoint: int,
+    grasp: Grasp,
+    points_per_segment: int = 10,
+) -> dict:
+    """Check a trajectory with MuJoCo on the real geometry: poses at the pick and place
+    waypoints (1 mm, 0.01 rad), joint limits, and contacts along the waypoints and their
+    straight-line interpolation. Allowed contacts: the pick object with the hand (approach and
+    carrying), with its support right after the pick and with the rack on the way in."""
+    scene = task.scene
+    model, robot = scene.model, scene.robot
+    data = mujoco.MjData(model)
+    adr = robot.qpos_addresses(model)
+    obj_body = model.body(scene.pick_object).id
+    obj_adr = model.joint(model.body_jntadr[obj_body]).qposadr[0]
+    palm = model.body("hand_palm_link").id
+    robot_bodies = {model.body(n).id for n in robot.body_names}
+    hand_bodies = {model.body(n).id for n in HAND_GEOM_LINKS}
+    geom_id = {name: model.geom(name).id for name in (task.pick_support, task.place_support)}
+    problems: list[str] = []
+    lower, upper = np.asarray(robot.q_lower), np.asarray(robot.q_upper)
+    if np.any(waypoints < lower - 1e-9) or np.any(waypoints > upper + 1e-9):
+        problems.append("joint limits exceeded")
+    T = waypoints.shape[0] - 1
+    pose_errors = {}
+    for label, t, pos, rot in (
+        ("pick", pick_waypoint, grasp.pick_pos, grasp.pick_rot),
+        ("place", place_waypoint, grasp.place_pos, grasp.place_rot),
+    ):
+        _set_state(scene, data, waypoints[t], adr, None, obj_adr, palm)
+        err_p = float(np.linalg.norm(data.xpos[palm] - pos))
+        err_r = float(
+            np.linalg.norm(rotation_log(jnp.asarray(rot.T @ data.xmat[palm].reshape(3, 3))))
+        )
+        pose_errors[label] = (err_p, err_r)
+        if err_p > 1e-3 or err_r > 1e-2:
+            problems.append(f"{label} pose error {err_p * 1e3:.2f} mm, {err_r:.4f} rad")
+    worst = None
+    for seg in range(T):
+        for k in range(points_per_segment + (seg == T - 1)):
+            alpha = k / points_per_segment
+            q = (1 - alpha) * waypoints[seg] + alpha * waypoints[seg + 1]
+            carrying = seg >= pick_waypoint
+            _set_state(
+                scene, data, q, adr, grasp.palm_T_object if carrying else None, obj_adr, palm
+            )
+            for c in data.contact[: data.ncon]:
+                if c.dist >= 0:
+                    continue
+                b1, b2 = model.geom_bodyid[c.geom1], model.geom_bodyid[c.geom2]
+                bodies = {b1, b2}
+                if not (bodies & robot_bodies or obj_body in bodies):
+                    continue
+                if obj_body in bodies:
+                    other_geom = c.geom2 if b1 == obj_body else c.geom1
+                    other = model.geom_bodyid[other_geom]
+                    if other in hand_bodies and seg >= pick_waypoint - 1:
+                        continue  # the hand around the object: final approach and carrying
+                    if not carrying and other not in robot_bodies:
+                        continue  # the object resting where it stands
+                    if other_geom == geom_id[task.pick_support] and seg == pick_waypoint:
+                        continue  # lifting it off its support
+                    if other_geom == geom_id[task.place_support] and seg == T - 1:
+                        continue  # setting it down on the rack
+                contact = (
+                    model.geom(c.geom1).name,
+                    model.geom(c.geom2).name,
+                    round(float(c.dist), 4),
+                )
+                if worst is None or c.dist < worst[2]:
+                    worst = (*contact[:2], float(c.dist))
+                problems.append(
+                    f"contact {contact[0]} / {contact[1]} ({contact[2]} m) on segment {seg}"
+                )
+                break
+    return {
+        "ok": not problems,
+        "problems": problems[:10],
+        "pose_errors": pose_errors,
+        "worst_contact": worst,
+    }
+
+
+def _set_state(scene, data, q, adr, palm_T_object, obj_adr, palm) -> None:
+    model, robot = scene.model, scene.robot
+    data.qpos[:] = scene.qpos_start
+    data.qpos[adr] = np.asarray(joint_values(robot, q))
+    if palm_T_object is not None:
+        mujoco.mj_kinematics(model, data)
+        p_palm, r_palm = data.xpos[palm], data.xmat[palm].reshape(3, 3)
+        p, r = palm_T_object
+        data.qpos[obj_adr : obj_adr + 3] = p_palm + r_palm @ p
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, (r_palm @ r).reshape(-1))
+        data.qpos[obj_adr + 3 : obj_adr + 7] = quat
+    mujoco.mj_forward(model, data)

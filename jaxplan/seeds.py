@@ -1,0 +1,97 @@
+"""Seeds: batched inverse kinematics for the pick and place poses, and trajectories through them.
+
+IK is the planner's own problem with one waypoint (``T = 1``): the pose equality, the joint
+limits and the collision rows at that configuration, the cost pulling towards the start. It is
+solved from random restarts that place the base around the target (facing it, at arm's length)
+with random arm joints, all restarts in one vmapped call. Trajectory seeds interpolate linearly
+from the start through a pick solution to a place solution, plus Gaussian noise.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from .kinematics import Robot
+from .problem import PlanningProblem
+from .solver import SolverConfig, Status, solve_batch
+
+REACH = (0.45, 0.75)
+"""Distance range of the base centre behind the palm target along the approach [m]."""
+SHOULDER_OFFSET = 0.078
+"""The shoulder's lateral offset (+y of the base) [m]."""
+
+
+def ik_restarts(
+    robot: Robot,
+    target_pos: np.ndarray,
+    target_rot: np.ndarray,
+    count: int,
+    rng: np.random.Generator,
+    yaw_reference: float,
+) -> np.ndarray:
+    """Random initial configurations for IK towards one palm pose (host-side)."""
+    approach = target_rot[:, 2].copy()
+    approach[2] = 0.0
+    if np.linalg.norm(approach) < 1e-6:  # vertical approach: any heading
+        heading = rng.uniform(-np.pi, np.pi, count)
+    else:
+        heading = np.full(count, np.arctan2(approach[1], approach[0]))
+    heading = heading + rng.normal(0.0, 0.3, count)
+    distance = rng.uniform(*REACH, count)
+    lateral = SHOULDER_OFFSET + rng.normal(0.0, 0.05, count)
+    fwd = np.stack([np.cos(heading), np.sin(heading)], 1)
+    left = np.stack([-np.sin(heading), np.cos(heading)], 1)
+    base = target_pos[:2] - distance[:, None] * fwd - lateral[:, None] * left
+    lo = np.where(np.isfinite(robot.q_lower), robot.q_lower, 0.0)
+    hi = np.where(np.isfinite(robot.q_upper), robot.q_upper, 0.0)
+    q = rng.uniform(lo, hi, size=(count, robot.num_q))
+    q[:, 0:2] = base
+    q[:, 2] = wrap_near(heading, yaw_reference)
+    return q
+
+
+def wrap_near(angle: np.ndarray, reference: float) -> np.ndarray:
+    """``angle`` shifted by multiples of 2 pi to within pi of ``reference``."""
+    return reference + (np.asarray(angle) - reference + np.pi) % (2 * np.pi) - np.pi
+
+
+def solve_ik(
+    robot: Robot, problem: PlanningProblem, restarts: np.ndarray, config: SolverConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """IK solutions (K, N), whether each converged (K,), and their costs (K,)."""
+    result = solve_batch(robot, problem, jnp.asarray(restarts)[:, None, :], config)
+    return (
+        np.asarray(result.waypoints[:, 0]),
+        np.asarray(result.status) == Status.CONVERGED,
+        np.asarray(result.cost),
+    )
+
+
+def interpolate_seeds(
+    q_start: np.ndarray,
+    anchors: list[tuple[int, np.ndarray]],
+    num_waypoints: int,
+    noise: np.ndarray,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Waypoints q_1..q_T (S, T, N): piecewise linear from ``q_start`` through the anchor
+    configurations ``(waypoint, q (S, N))``, plus noise (per-joint std) off the anchors."""
+    count = anchors[0][1].shape[0]
+    knots_t = [0] + [t for t, _ in anchors]
+    knots_q = [np.broadcast_to(q_start, (count, q_start.shape[0]))] + [q for _, q in anchors]
+    out = np.empty((count, num_waypoints, q_start.shape[0]))
+    for t in range(1, num_waypoints + 1):
+        k = (
+            max(i for i, kt in enumerate(knots_t) if kt <= t)
+            if t < knots_t[-1]
+            else len(knots_t) - 2
+        )
+        t0, t1 = knots_t[k], knots_t[min(k + 1, len(knots_t) - 1)]
+        frac = 1.0 if t1 == t0 else (t - t0) / (t1 - t0)
+        out[:, t - 1] = (1 - frac) * knots_q[k] + frac * knots_q[min(k + 1, len(knots_q) - 1)]
+    anchor_ts = {t for t, _ in anchors}
+    for t in range(1, num_waypoints + 1):
+        if t not in anchor_ts:
+            out[:, t - 1] += rng.normal(0.0, 1.0, size=(count, q_start.shape[0])) * noise
+    return out

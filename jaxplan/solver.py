@@ -1,0 +1,350 @@
+"""Augmented-Lagrangian SQP for one trajectory problem (vmap it over seeds).
+
+Outer loop (augmented Lagrangian): equality residuals ``h`` (palm pose errors; per-sphere
+collision rows, which are >= 0 and zero iff clear by the margin) enter the merit
+``sum ||cost||^2 + sum mu/2 ||h + lambda/mu||^2``; after each inner solve the multipliers are
+updated (``lambda += mu h``) and the penalty grows by ``penalty_growth`` for the groups whose
+violation did not fall below a quarter of the previous one (the classical rule).
+
+Inner loop: Levenberg-Marquardt on that sum of squares (the SQP step of a least-squares merit);
+joint limits are a box onto which every step is projected. The normal equations are
+block-tridiagonal (T blocks of 8 x 8: each residual touches one or two consecutive waypoints) and
+are solved by a block Thomas recursion, never forming the dense Jacobian. Alternatively the inner
+loop is L-BFGS from optax on the same merit (``SolverConfig(inner="lbfgs")``).
+
+Everything is in ``lax`` loops with static counts; tolerances and penalties are array leaves, so
+changing numbers never recompiles. Per seed the result holds a status, the cost and the largest
+violation of each kind.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+
+import jax
+import jax.numpy as jnp
+import optax
+from jaxtyping import Array, Float, Int
+
+from .kinematics import Robot
+from .problem import (
+    PlanningProblem,
+    check_configurations,
+    collision_rows_and_jacobian_at,
+    collision_rows_at,
+    cost_residual,
+    min_clearance_at,
+    pose_residual,
+)
+
+
+class Status(enum.IntEnum):
+    """Outcome of one seed."""
+
+    CONVERGED = 0
+    """Every constraint holds within tolerance (on the sphere model)."""
+    INFEASIBLE = 1
+    """Constraints still violated and no longer improving."""
+    ITERATION_LIMIT = 2
+    """Constraints still violated but still improving when the iterations ran out."""
+
+
+def _static(**kwargs):
+    return dataclasses.field(metadata={"static": True}, **kwargs)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class SolverConfig:
+    """Solver settings: loop counts and the inner method are static; the rest are leaves."""
+
+    outer_iterations: int = _static(default=6)
+    """Augmented-Lagrangian updates."""
+    inner_iterations: int = _static(default=8)
+    """Levenberg-Marquardt (or L-BFGS) steps per outer iteration."""
+    inner: str = _static(default="gauss-newton")
+    """``"gauss-newton"`` (Levenberg-Marquardt, block-tridiagonal) or ``"lbfgs"`` (optax)."""
+    pose_penalty: float | Array = 100.0
+    """Initial penalty of the pose equalities."""
+    collision_penalty: float | Array = 100.0
+    """Initial penalty of the collision rows."""
+    penalty_growth: float | Array = 10.0
+    """Factor applied to a penalty whose violation did not shrink enough."""
+    max_penalty: float | Array = 1e7
+    """Largest penalty."""
+    damping: float | Array = 1e-3
+    """Initial Levenberg-Marquardt damping (relative to the normal matrix' diagonal)."""
+    position_tolerance: float | Array = 1e-3
+    """Largest palm position error of a converged seed [m]."""
+    rotation_tolerance: float | Array = 1e-2
+    """Largest palm rotation error of a converged seed [rad]."""
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class SolveResult:
+    """One seed's outcome (a leading seed axis when vmapped)."""
+
+    waypoints: Float[Array, "T N"]
+    """Optimised waypoints q_1..q_T."""
+    status: Int[Array, ""]
+    """A ``Status`` value."""
+    cost: Float[Array, ""]
+    """Sum of weighted squared joint steps."""
+    position_error: Float[Array, ""]
+    """Largest palm position error at the constrained waypoints [m]."""
+    rotation_error: Float[Array, ""]
+    """Largest palm rotation error at the constrained waypoints [rad]."""
+    min_clearance: Float[Array, ""]
+    """Smallest checked clearance over all check points (sphere model) [m]."""
+    limit_violation: Float[Array, ""]
+    """Largest joint-limit violation [m or rad] (0: the solver projects onto the limits)."""
+
+
+# --------------------------------------------------------------------------- linearisation
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class _Multipliers:
+    pose: Array  # (P, 6)
+    collision: Array  # (C, R)
+    mu_pose: Array
+    mu_collision: Array
+
+
+def _merit_parts(robot, problem, Q, lam: _Multipliers):
+    cost = cost_residual(problem, Q)
+    pose = pose_residual(robot, problem, Q)
+    configs = check_configurations(problem, Q)
+    rows = jax.vmap(lambda q, c: collision_rows_at(robot, problem, q, c))(
+        configs, jnp.arange(problem.num_checks)
+    )
+    return cost, pose, rows
+
+
+def _merit(robot, problem, Q, lam: _Multipliers) -> Array:
+    cost, pose, rows = _merit_parts(robot, problem, Q, lam)
+    return (
+        jnp.sum(cost**2)
+        + 0.5 * lam.mu_pose * jnp.sum((pose + lam.pose / lam.mu_pose) ** 2)
+        + 0.5 * lam.mu_collision * jnp.sum((rows + lam.collision / lam.mu_collision) ** 2)
+    )
+
+
+def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Multipliers):
+    """Gauss-Newton normal equations of the merit: block diagonal D (T, n, n), super-diagonal U
+    (T-1, n, n), gradient g (T, n); and the merit itself."""
+    T, n = Q.shape
+    dtype = Q.dtype
+    w2 = problem.weights**2
+    # cost: residual t couples q_t (t >= 1) and q_{t+1}
+    D = jnp.broadcast_to(jnp.diag(w2), (T, n, n)) * 1.0
+    D = D.at[:-1].add(jnp.diag(w2))
+    U = jnp.broadcast_to(-jnp.diag(w2), (max(T - 1, 0), n, n)) * 1.0
+    step = cost_residual(problem, Q) * problem.weights  # w^2 (q_{t+1} - q_t)
+    g = step - jnp.concatenate([step[1:], jnp.zeros((1, n), dtype)], axis=0)
+    merit = jnp.sum(cost_residual(problem, Q) ** 2)
+
+    # pose equalities: one waypoint each
+    if problem.pose_waypoints:
+        idx = jnp.array(problem.pose_waypoints) - 1
+
+        def pose_at(q, p, r):
+            from .problem import pose_error_one
+
+            return pose_error_one(robot, q, p, r, problem.palm_frame, robot.aux_default)
+
+        qs = Q[idx]
+        e = jax.vmap(pose_at)(qs, problem.pose_pos, problem.pose_rot)
+        J = jax.vmap(jax.jacfwd(pose_at))(qs, problem.pose_pos, problem.pose_rot)  # (P, 6, n)
+        shifted = lam.mu_pose * e + lam.pose
+        D = D.at[idx].add(0.5 * lam.mu_pose * jnp.einsum("pri,prj->pij", J, J))
+        g = g.at[idx].add(0.5 * jnp.einsum("pri,pr->pi", J, shifted))
+        merit = merit + 0.5 * lam.mu_pose * jnp.sum((e + lam.pose / lam.mu_pose) ** 2)
+
+    # collision rows: each check point lies between two waypoints
+    configs = check_configurations(problem, Q)
+    checks = jnp.arange(problem.num_checks)
+
+    r, Jr = jax.vmap(lambda q, c: collision_rows_and_jacobian_at(robot, problem, q, c))(
+        configs, checks
+    )
+    H = 0.5 * lam.mu_collision * jnp.einsum("cri,crj->cij", Jr, Jr)
+    gc = 0.5 * jnp.einsum("cri,cr->ci", Jr, lam.mu_collision * r + lam.collision)
+    merit = merit + 0.5 * lam.mu_collision * jnp.sum((r + lam.collision / lam.mu_collision) ** 2)
+    alpha = problem.check_alpha
+    a = jnp.array(problem.check_from)
+    b = jnp.array(problem.check_to)
+    wa, wb = jnp.where(a > 0, 1.0 - alpha, 0.0), jnp.where(b > 0, alpha, 0.0)
+    # waypoint check points have alpha = 0 and a = b: all weight on a
+    D = D.at[jnp.maximum(a - 1, 0)].add(wa[:, None, None] ** 2 * H)
+    D = D.at[jnp.maximum(b - 1, 0)].add(wb[:, None, None] ** 2 * H)
+    g = g.at[jnp.maximum(a - 1, 0)].add(wa[:, None] * gc)
+    g = g.at[jnp.maximum(b - 1, 0)].add(wb[:, None] * gc)
+    if T > 1:
+        both = (a > 0) & (b > a)
+        U = U.at[jnp.clip(a - 1, 0, T - 2)].add(jnp.where(both, wa * wb, 0.0)[:, None, None] * H)
+    return D, U, g, merit
+
+
+def block_tridiagonal_solve(D: Array, U: Array, b: Array) -> Array:
+    """Solve the symmetric block-tridiagonal system with diagonal blocks D (T, n, n),
+    super-diagonal blocks U (T-1, n, n) (block (t, t+1)) and right-hand side b (T, n)."""
+    T = D.shape[0]
+    if T == 1:
+        return jnp.linalg.solve(D[0], b[0])[None]
+
+    def forward(carry, inputs):
+        d_prev, y_prev = carry
+        d_i, u_prev, b_i = inputs
+        m = jnp.linalg.solve(d_prev, u_prev).T  # U_{i-1}^T D'_{i-1}^{-1}
+        d_new = d_i - m @ u_prev
+        y_new = b_i - m @ y_prev
+        return (d_new, y_new), (d_new, y_new)
+
+    (_, _), (ds, ys) = jax.lax.scan(forward, (D[0], b[0]), (D[1:], U, b[1:]))
+    ds = jnp.concatenate([D[:1], ds])
+    ys = jnp.concatenate([b[:1], ys])
+
+    def backward(x_next, inputs):
+        d_i, y_i, u_i = inputs
+        x_i = jnp.linalg.solve(d_i, y_i - u_i @ x_next)
+        return x_i, x_i
+
+    x_last = jnp.linalg.solve(ds[-1], ys[-1])
+    _, xs = jax.lax.scan(backward, x_last, (ds[:-1], ys[:-1], U), reverse=True)
+    return jnp.concatenate([xs, x_last[None]])
+
+
+def _project(problem: PlanningProblem, Q: Array) -> Array:
+    return jnp.clip(Q, problem.q_lower, problem.q_upper)
+
+
+def _gauss_newton(robot, problem, Q, lam, config: SolverConfig):
+    _T, n = Q.shape
+    D, U, g, merit = _normal_equations(robot, problem, Q, lam)
+
+    def step(_, state):
+        Q, D, U, g, merit, damping = state
+        diag = jnp.diagonal(D, axis1=1, axis2=2)
+        damped = D + (damping * diag + 1e-9)[:, :, None] * jnp.eye(n)
+        delta = block_tridiagonal_solve(damped, U, -g)
+        Q_new = _project(problem, Q + delta)
+        D_new, U_new, g_new, merit_new = _normal_equations(robot, problem, Q_new, lam)
+        accept = merit_new < merit
+
+        def pick(a, b):
+            return jnp.where(accept, a, b)
+
+        return (
+            pick(Q_new, Q),
+            pick(D_new, D),
+            pick(U_new, U),
+            pick(g_new, g),
+            pick(merit_new, merit),
+            jnp.where(accept, damping * 0.3, damping * 5.0),
+        )
+
+    state = (Q, D, U, g, merit, jnp.asarray(config.damping, Q.dtype))
+    state = jax.lax.fori_loop(0, config.inner_iterations, step, state)
+    return state[0]
+
+
+def _lbfgs(robot, problem, Q, lam, config: SolverConfig):
+    def merit(x):
+        return _merit(robot, problem, x, lam)
+
+    opt = optax.lbfgs()
+    state = opt.init(Q)
+    value_and_grad = optax.value_and_grad_from_state(merit)
+
+    def step(_, carry):
+        x, state = carry
+        value, grad = value_and_grad(x, state=state)
+        updates, state = opt.update(grad, state, x, value=value, grad=grad, value_fn=merit)
+        return _project(problem, optax.apply_updates(x, updates)), state
+
+    Q, _ = jax.lax.fori_loop(0, config.inner_iterations, step, (Q, state))
+    return Q
+
+
+def _violations(robot, problem, Q):
+    pose = pose_residual(robot, problem, Q)
+    pos = jnp.max(jnp.linalg.norm(pose[:, :3], axis=1), initial=0.0)
+    rot = jnp.max(jnp.linalg.norm(pose[:, 3:], axis=1), initial=0.0)
+    configs = check_configurations(problem, Q)
+    clearance = jnp.min(
+        jax.vmap(lambda q, c: min_clearance_at(robot, problem, q, c))(
+            configs, jnp.arange(problem.num_checks)
+        )
+    )
+    return pos, rot, clearance
+
+
+def solve(
+    robot: Robot, problem: PlanningProblem, Q0: Float[Array, "T N"], config: SolverConfig
+) -> SolveResult:
+    """Optimise one seed ``Q0`` (T, N). Pure; jit and vmap it from outside."""
+    Q = _project(problem, Q0)
+    num_rows = jax.eval_shape(lambda q: collision_rows_at(robot, problem, q, 0), Q[0]).shape[0]
+    lam = _Multipliers(
+        pose=jnp.zeros((len(problem.pose_waypoints), 6), Q.dtype),
+        collision=jnp.zeros((problem.num_checks, num_rows), Q.dtype),
+        mu_pose=jnp.asarray(config.pose_penalty, Q.dtype),
+        mu_collision=jnp.asarray(config.collision_penalty, Q.dtype),
+    )
+    inner = _lbfgs if config.inner == "lbfgs" else _gauss_newton
+
+    def outer(_, carry):
+        Q, lam, prev_pose, prev_col, _ = carry
+        Q = inner(robot, problem, Q, lam, config)
+        _, pose, rows = _merit_parts(robot, problem, Q, lam)
+        v_pose = jnp.max(jnp.abs(pose), initial=0.0)
+        v_col = jnp.max(rows, initial=0.0)
+        lam = _Multipliers(
+            pose=lam.pose + lam.mu_pose * pose,
+            collision=lam.collision + lam.mu_collision * rows,
+            mu_pose=jnp.where(
+                v_pose > 0.25 * prev_pose,
+                jnp.minimum(lam.mu_pose * config.penalty_growth, config.max_penalty),
+                lam.mu_pose,
+            ),
+            mu_collision=jnp.where(
+                v_col > 0.25 * prev_col,
+                jnp.minimum(lam.mu_collision * config.penalty_growth, config.max_penalty),
+                lam.mu_collision,
+            ),
+        )
+        improvement = (prev_pose + prev_col) - (v_pose + v_col)
+        return Q, lam, v_pose, v_col, improvement
+
+    big = jnp.asarray(jnp.inf, Q.dtype)
+    Q, lam, _, _, improvement = jax.lax.fori_loop(
+        0, config.outer_iterations, outer, (Q, lam, big, big, big)
+    )
+    pos, rot, clearance = _violations(robot, problem, Q)
+    ok = (
+        (pos <= config.position_tolerance) & (rot <= config.rotation_tolerance) & (clearance >= 0.0)
+    )
+    # still improving by more than a millimetre-equivalent: out of iterations, not infeasible
+    status = jnp.where(
+        ok,
+        Status.CONVERGED,
+        jnp.where(improvement > 1e-3, Status.ITERATION_LIMIT, Status.INFEASIBLE),
+    )
+    limit = jnp.max(jnp.maximum(problem.q_lower - Q, 0.0) + jnp.maximum(Q - problem.q_upper, 0.0))
+    return SolveResult(
+        waypoints=Q,
+        status=status.astype(jnp.int32),
+        cost=jnp.sum(cost_residual(problem, Q) ** 2),
+        position_error=pos,
+        rotation_error=rot,
+        min_clearance=clearance,
+        limit_violation=limit,
+    )
+
+
+solve_batch = jax.jit(jax.vmap(solve, in_axes=(None, None, 0, None)))
+"""``solve`` over a leading seed axis of ``Q0``, compiled once per problem structure."""

@@ -1,0 +1,368 @@
+"""Benchmark the batched collision residual and its Jacobian on the CPU.
+
+Configurations are random and near the table (base x in [0.2, 0.5] m, y in [-0.2, 0.2] m, yaw in
+[-pi, pi], arm joints uniform in their limits), so that many sphere/obstacle pairs are within the
+margin. Scene: ``jaxplan.default_scene()`` (robot spheres, every obstacle incl. the floor), float32.
+
+Five cells per batch size, each one ``jax.jit`` of ``jax.vmap`` over a one-configuration function
+(batches above ``--chunk`` run as ``jax.lax.map(..., batch_size=chunk)`` to bound memory):
+
+* ``pairs/res``: ``collision_residual_one``, one hinge per checked pair (sphere x obstacle and
+  self pairs);
+* ``pairs/res_jac``: the same plus its Jacobian w.r.t. q (``jax.jacfwd``, 8 columns);
+* ``per_sphere/res`` and ``per_sphere/res_jac``: ``collision_residual_per_sphere_one``, the same
+  penalty folded per sphere (the rows a Gauss-Newton solver would use);
+* ``per_sphere_carried/res_jac``: per sphere with the pick object held in the hand
+  (``attach_object``) and removed from the obstacles.
+
+Each cell is warmed up (compiled) once, then repeated until about ``--budget`` seconds have passed
+(at least 3 and at most ``--repeats`` times); a cell whose outputs would exceed ``--max-gb`` is
+skipped and listed as such. Jacobian cells of batches above ``--max-jac-configs`` (4,096) reuse
+the timing at that batch, scaled per configuration (``extrapolated``): lax.map runs its chunks
+in turn, and one such call would take up to minutes here. The JSON under ``results/`` holds
+median and p95 seconds per call, configurations per second, residual length and residual /
+Jacobian entries per second.
+
+Run from the repository root::
+
+    python scripts/bench_collision.py            # full run, results/bench_collision.json
+    python scripts/bench_collision.py --quick    # seconds; results/bench_collision_quick.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxplan
+from jaxplan.collision import (
+    attach_object,
+    collision_residual_one,
+    collision_residual_per_sphere_one,
+)
+from jaxplan.results import run_metadata, write_json_atomic
+
+DEFAULT_BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384, 65536)
+QUICK_BATCHES = (1, 16, 256)
+BASE_X = (0.2, 0.5)
+BASE_Y = (-0.2, 0.2)
+GRASP_OFFSET = np.array([0.0, 0.0, 0.06])  # object centre in the palm frame [m]
+RESIDUALS = {"pairs": collision_residual_one, "per_sphere": collision_residual_per_sphere_one}
+# (variant, residual function, carried object, op)
+CELLS = (
+    ("pairs", "pairs", False, "res"),
+    ("pairs", "pairs", False, "res_jac"),
+    ("per_sphere", "per_sphere", False, "res"),
+    ("per_sphere", "per_sphere", False, "res_jac"),
+    ("per_sphere_carried", "per_sphere", True, "res_jac"),
+)
+
+
+def parse_args() -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--batch-sizes", type=int, nargs="+", default=None)
+    parser.add_argument("--repeats", type=int, default=30, help="most timed calls per cell")
+    parser.add_argument("--budget", type=float, default=0.5, help="seconds of repeats per cell")
+    parser.add_argument("--chunk", type=int, default=4096, help="lax.map batch size above this")
+    parser.add_argument("--max-gb", type=float, default=6.0, help="skip cells with larger outputs")
+    parser.add_argument(
+        "--max-jac-configs",
+        type=int,
+        default=4096,
+        help="Jacobian cells of larger batches reuse the timing of this many configurations "
+        "(0: time every cell in full, about 15 min or more)",
+    )
+    parser.add_argument("--margin", type=float, default=0.02, help="hinge margin [m]")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--quick", action="store_true", help="tiny run: few batches, repeats")
+    args = parser.parse_args()
+    if args.quick:
+        args.batch_sizes = args.batch_sizes or list(QUICK_BATCHES)
+        args.repeats, args.budget = 3, 0.2
+    args.batch_sizes = args.batch_sizes or list(DEFAULT_BATCHES)
+    if args.out is None:
+        name = "bench_collision_quick.json" if args.quick else "bench_collision.json"
+        args.out = Path("results") / name
+    return args
+
+
+def random_configurations(robot: jaxplan.Robot, n: int, seed: int) -> np.ndarray:
+    """``n`` configurations near the table: base x, y in BASE_X, BASE_Y, yaw in [-pi, pi], arm
+    uniform in its limits."""
+    lower = np.array(robot.q_lower, dtype=np.float64)
+    upper = np.array(robot.q_upper, dtype=np.float64)
+    (lower[0], upper[0]), (lower[1], upper[1]) = BASE_X, BASE_Y
+    lower[2], upper[2] = -np.pi, np.pi
+    rng = np.random.default_rng(seed)
+    return rng.uniform(lower, upper, size=(n, robot.num_q)).astype(np.float32)
+
+
+def time_calls(fn: Callable[[], object], max_repeats: int, budget_s: float) -> list[float]:
+    """Warm ``fn`` up once, then time calls until ``budget_s`` is spent (3 to ``max_repeats``)."""
+    fn()
+    times: list[float] = []
+    start = time.perf_counter()
+    while len(times) < max(3, max_repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+        if len(times) >= 3 and (len(times) >= max_repeats or t0 - start > budget_s):
+            break
+    return times
+
+
+# --- JAX ------------------------------------------------------------------------------------
+
+
+@functools.partial(jax.jit, static_argnames=("residual", "jacobian", "chunk"))
+def batched_residual(robot, qs, obstacles, carried, margin, *, residual, jacobian, chunk):
+    """The residual (and, with ``jacobian``, its Jacobian w.r.t. q) of every configuration in
+    ``qs``: vmap, or ``lax.map`` in chunks of ``chunk`` configurations for larger batches."""
+    fn = RESIDUALS[residual]
+
+    def one(q):
+        def r(qq):
+            return fn(robot, qq, obstacles, margin, carried)
+
+        if not jacobian:
+            return r(q)
+        jac, res = jax.jacfwd(lambda qq: (r(qq), r(qq)), has_aux=True)(q)
+        return res, jac
+
+    if qs.shape[0] <= chunk:
+        return jax.vmap(one)(qs)
+    return jax.lax.map(one, qs, batch_size=chunk)
+
+
+def residual_length(robot, obstacles, carried, residual: str, margin: float) -> int:
+    fn = RESIDUALS[residual]
+    q = jnp.zeros(robot.num_q, dtype=jnp.float32)
+    return int(jax.eval_shape(lambda qq: fn(robot, qq, obstacles, margin, carried), q).shape[0])
+
+
+# --- checks ---------------------------------------------------------------------------------
+
+
+def checks(robot, obstacles, carried, obstacles_carried, q: np.ndarray, margin: float) -> dict:
+    """Consistency on a few configurations: equal penalties of both residuals, chunked equals
+    vmapped, and how many rows are active (nonzero) near the table."""
+    qs = jnp.asarray(q)
+    kw = {"margin": margin}
+    pairs = batched_residual(
+        robot, qs, obstacles, None, residual="pairs", jacobian=False, chunk=len(q), **kw
+    )
+    per, per_jac = batched_residual(
+        robot, qs, obstacles, None, residual="per_sphere", jacobian=True, chunk=len(q), **kw
+    )
+    per_chunked, jac_chunked = batched_residual(
+        robot, qs, obstacles, None, residual="per_sphere", jacobian=True, chunk=len(q) // 4, **kw
+    )
+    carried_res = batched_residual(
+        robot, qs, obstacles_carried, carried, residual="per_sphere", jacobian=False,
+        chunk=len(q), **kw,
+    )  # fmt: skip
+    pen_pairs = np.sum(np.asarray(pairs, np.float64) ** 2, axis=1)
+    pen_per = np.sum(np.asarray(per, np.float64) ** 2, axis=1)
+    return {
+        "configs": len(q),
+        "max_penalty_diff_pairs_vs_per_sphere": float(np.abs(pen_pairs - pen_per).max()),
+        "max_penalty": float(pen_pairs.max()),
+        "max_diff_chunked_vs_vmap_residual": float(np.abs(per - per_chunked).max()),
+        "max_diff_chunked_vs_vmap_jacobian": float(np.abs(per_jac - jac_chunked).max()),
+        "fraction_configs_in_contact": float(np.mean(pen_pairs > 0)),
+        "mean_active_pair_rows": float(np.mean(np.sum(np.asarray(pairs) > 0, axis=1))),
+        "mean_active_sphere_rows": float(np.mean(np.sum(np.asarray(per) > 0, axis=1))),
+        "mean_active_sphere_rows_carried": float(
+            np.mean(np.sum(np.asarray(carried_res) > 0, axis=1))
+        ),
+    }
+
+
+# --- driver ---------------------------------------------------------------------------------
+
+
+def bench_cell(ctx: dict, variant, residual, with_object, op, q_dev, args) -> dict:
+    batch = q_dev.shape[0]
+    robot = ctx["robot"]
+    obstacles = ctx["obstacles_carried"] if with_object else ctx["obstacles"]
+    carried = ctx["carried"] if with_object else None
+    length = ctx["lengths"][variant]
+    jacobian = op == "res_jac"
+    out_bytes = batch * length * (1 + (robot.num_q if jacobian else 0)) * 4
+    row = {
+        "variant": variant,
+        "residual": residual,
+        "carried": with_object,
+        "op": op,
+        "batch": batch,
+        "residual_length": length,
+        "jacobian_shape": [length, robot.num_q] if jacobian else None,
+        "chunked": batch > args.chunk,
+        "output_gb": out_bytes / 1e9,
+    }
+    if out_bytes / 1e9 > args.max_gb:
+        return {**row, "skipped": f"outputs {out_bytes / 1e9:.1f} GB > --max-gb {args.max_gb:g}"}
+
+    timed = batch
+    if jacobian and args.max_jac_configs > 0:
+        timed = min(batch, args.max_jac_configs)
+    q_timed = q_dev[:timed]
+    key = (variant, op, timed)
+
+    def fn():
+        return jax.block_until_ready(
+            batched_residual(
+                robot, q_timed, obstacles, carried, args.margin,
+                residual=residual, jacobian=jacobian, chunk=args.chunk,
+            )
+        )  # fmt: skip
+
+    if key not in ctx["times"]:  # a smaller batch of this cell may have timed these already
+        ctx["times"][key] = time_calls(fn, args.repeats, args.budget)
+    times = ctx["times"][key]
+    scale = batch / timed
+    median = statistics.median(times) * scale
+    rate = batch / median
+    return {
+        **row,
+        "skipped": None,
+        "timed_configs": timed,
+        "extrapolated": timed != batch,
+        "timed_chunked": timed > args.chunk,
+        "repeats": len(times),
+        "median_s": median,
+        "p95_s": float(np.percentile(times, 95)) * scale,
+        "configs_per_s": rate,
+        "us_per_config": median / batch * 1e6,
+        "residual_entries_per_s": rate * length,
+        "jacobian_entries_per_s": rate * length * robot.num_q if jacobian else None,
+    }
+
+
+def print_table(rows: list[dict]) -> None:
+    header = f"{'variant':<20}{'op':<8}{'batch':>6}{'R':>5}{'reps':>5}{'median s':>10}{'p95 s':>10}"
+    print(header + f"{'cfg/s':>10}{'jac ent/s':>10}  path")
+    for r in rows:
+        head = f"{r['variant']:<20}{r['op']:<8}{r['batch']:>6}{r['residual_length']:>5}"
+        if r["skipped"]:
+            print(f"{head}  skipped: {r['skipped']}")
+            continue
+        jac = r["jacobian_entries_per_s"]
+        print(
+            f"{head}{r['repeats']:>5}{r['median_s']:>10.2e}{r['p95_s']:>10.2e}"
+            f"{r['configs_per_s']:>10.3g}{'-' if jac is None else format(jac, '.3g'):>10}"
+            f"  {'lax.map' if r['chunked'] else 'vmap'}{'*' if r['extrapolated'] else ''}"
+        )
+    if any(r.get("extrapolated") for r in rows):
+        print("* reuses the timing of batch timed_configs, scaled per configuration")
+
+
+def settings(args, scene, obstacles) -> dict:
+    robot = scene.robot
+    return {
+        "batch_sizes": args.batch_sizes,
+        "max_repeats": args.repeats,
+        "min_repeats": 3,
+        "budget_s_per_cell": args.budget,
+        "chunk": args.chunk,
+        "max_output_gb": args.max_gb,
+        "max_jacobian_timed_configs": args.max_jac_configs,
+        "margin_m": args.margin,
+        "seed": args.seed,
+        "dtype": "float32",
+        "jax_x64": bool(jax.config.jax_enable_x64),
+        "base_x_range_m": list(BASE_X),
+        "base_y_range_m": list(BASE_Y),
+        "robot_spheres": int(robot.sphere_radius.shape[0]),
+        "self_pairs": int(robot.self_pairs.shape[0]),
+        "obstacles": list(obstacles.names),
+        "pick_object": scene.pick_object,
+        "carried_spheres": int(scene.object_spheres(scene.pick_object).radius.shape[0]),
+        "grasp_offset_in_palm_m": GRASP_OFFSET.tolist(),
+    }
+
+
+NOTES = [
+    "Times are seconds per call for the whole batch, warm (one untimed warm-up call per cell, "
+    "which compiles), block_until_ready on the outputs; inputs already on the device.",
+    "Each cell is one jax.jit of jax.vmap over a one-configuration function; batches above "
+    "settings.chunk run as jax.lax.map(fn, qs, batch_size=chunk) (chunked=true).",
+    "pairs: jaxplan.collision.collision_residual_one (hinge per checked pair: robot sphere x "
+    "obstacle, then self pairs; unchecked pairs are rows of zeros). per_sphere: "
+    "collision_residual_per_sphere_one (sqrt of the summed squared hinges per sphere). "
+    "per_sphere_carried: per_sphere with the pick object attached at grasp_offset_in_palm_m "
+    "(identity rotation) and switched off in the obstacles.",
+    "res_jac: residual and jax.jacfwd Jacobian w.r.t. the 8 planning joints in one call "
+    "(jacfwd with has_aux, so the primal is computed once).",
+    "residual_entries_per_s = configs_per_s * residual_length; jacobian_entries_per_s = "
+    "configs_per_s * residual_length * 8.",
+    "Jacobian cells with extrapolated=true were not timed themselves: they reuse the timings "
+    "of the same cell at batch timed_configs (settings.max_jacobian_timed_configs), scaled by "
+    "batch / timed_configs. lax.map runs its chunks one after another, so a chunked call costs "
+    "about batch / chunk times one chunk; the residual-only rows (timed in full, lax.map) show "
+    "this. Timing these cells in full (--max-jac-configs 0) takes 16 to 200 s per call here. "
+    "checks.max_diff_chunked_vs_vmap_* confirm the chunked path gives identical results.",
+    "Cells with skipped set were not run: their outputs alone would exceed max_output_gb.",
+]
+
+
+def main() -> None:
+    args = parse_args()
+    wall_start = time.perf_counter()
+    scene = jaxplan.default_scene()
+    robot = scene.robot
+    obstacles = scene.obstacles()
+    carried = attach_object(scene.object_spheres(scene.pick_object), (GRASP_OFFSET, np.eye(3)))
+    obstacles_carried = obstacles.without(scene.pick_object)
+    ctx = {
+        "robot": robot,
+        "obstacles": obstacles,
+        "obstacles_carried": obstacles_carried,
+        "carried": carried,
+        "times": {},
+        "lengths": {
+            "pairs": residual_length(robot, obstacles, None, "pairs", args.margin),
+            "per_sphere": residual_length(robot, obstacles, None, "per_sphere", args.margin),
+            "per_sphere_carried": residual_length(
+                robot, obstacles_carried, carried, "per_sphere", args.margin
+            ),
+        },
+    }
+    q_all = random_configurations(robot, max(args.batch_sizes), args.seed)
+    q_check = random_configurations(robot, 256, args.seed + 1)
+    check = checks(robot, obstacles, carried, obstacles_carried, q_check, args.margin)
+
+    rows = []
+    for batch in args.batch_sizes:
+        q_dev = jax.device_put(jnp.asarray(q_all[:batch]))
+        for cell in CELLS:
+            rows.append(bench_cell(ctx, *cell, q_dev, args))
+        elapsed = time.perf_counter() - wall_start
+        print(f"batch {batch} done ({elapsed:.0f} s)", flush=True)
+
+    wall = time.perf_counter() - wall_start
+    payload = {
+        "meta": run_metadata(),
+        "settings": settings(args, scene, obstacles),
+        "notes": NOTES,
+        "checks": check,
+        "results": rows,
+        "wall_time_s": wall,
+    }
+    path = write_json_atomic(args.out, payload)
+    print_table(rows)
+    print(f"checks ({check['configs']} configs): {check}")
+    print(f"wall time {wall:.1f} s; wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
