@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
-from .errors import JaxplanError
+from .errors import ConfigurationError, JaxplanError
 
 # hsr.md's check values: configuration (unlisted joints 0) -> palm position in base_link, palm +z.
 HSR_CHECK_VALUES: tuple[tuple[str, dict[str, float], tuple[float, ...], tuple[float, ...]], ...] = (
@@ -83,6 +84,74 @@ def _summary(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def _quat_wxyz(rot: np.ndarray) -> list[float]:
+    import mujoco
+
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.asarray(rot, dtype=np.float64).reshape(-1))
+    return [float(x) for x in quat]
+
+
+def plan_record(result, scene) -> dict:
+    """The JSON record of a plan (``plan.json``)."""
+    from .results import run_metadata
+
+    best = result.best
+    shown = best if best is not None else int(np.argmin(result.cost))
+    grasp = result.grasps[result.grasp[shown]]
+    statuses = result.status_names()
+    return {
+        "scene": str(scene.path),
+        "mode": result.mode,
+        "status": "success" if best is not None else "infeasible",
+        "joint_names": list(result.joint_names),
+        "waypoints": result.waypoints[best].tolist() if best is not None else None,
+        "pick_waypoint": result.pick_waypoint,
+        "place_waypoint": result.place_waypoint,
+        "pick_pose": {
+            "position": grasp.pick_pos.tolist(),
+            "quaternion_wxyz": _quat_wxyz(grasp.pick_rot),
+        },
+        "place_pose": {
+            "position": grasp.place_pos.tolist(),
+            "quaternion_wxyz": _quat_wxyz(grasp.place_rot),
+        },
+        "grasp": grasp.label,
+        "planning_time_s": result.planning_time_s,
+        "path_length": result.path_length() if best is not None else None,
+        "cost": float(result.cost[best]) if best is not None else None,
+        "num_seeds": len(result.status),
+        "best_seed": best,
+        "seed_status_counts": {name: statuses.count(name) for name in sorted(set(statuses))},
+        "verification": {str(k): v for k, v in result.verified.items()},
+        "meta": run_metadata(),
+    }
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from .planner import plan
+    from .results import write_json_atomic
+    from .scene import load_scene
+
+    if args.seeds < 1:
+        raise ConfigurationError(f"--seeds must be at least 1; got {args.seeds}")
+    scene = load_scene(args.scene)
+    result = plan(scene, mode=args.mode, num_seeds=args.seeds, key=args.seed)
+    record = plan_record(result, scene)
+    path = write_json_atomic(Path(args.out) / "plan.json", record)
+    counts = ", ".join(f"{n} {k}" for k, n in record["seed_status_counts"].items())
+    print(
+        f"{args.mode} plan on {scene.path.name}: {record['status']} ({counts} of {args.seeds} seeds)"
+    )
+    if result.best is not None:
+        print(
+            f"  best seed {result.best}: cost {record['cost']:.3f}, path length {record['path_length']:.3f}, "
+            f"grasp {record['grasp']}"
+        )
+    print(f"  planning time {result.planning_time_s:.2f} s -> {path}")
+    return 0 if result.best is not None else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="jaxplan",
@@ -102,6 +171,41 @@ def build_parser() -> argparse.ArgumentParser:
         help="scene MJCF file (default: the built-in scene)",
     )
     summary.set_defaults(func=_summary)
+
+    from .planner import MODES
+
+    planp = sub.add_parser(
+        "plan",
+        help="plan a pick-and-place in a scene and write plan.json",
+        description="Plan the scene's pick-and-place (one trajectory, or two for two-step) over "
+        "many seeds, verify the best in MuJoCo, and write DIR/plan.json.",
+    )
+    planp.add_argument(
+        "--scene",
+        default=None,
+        metavar="PATH",
+        help="scene MJCF file (default: the built-in scene)",
+    )
+    planp.add_argument(
+        "--mode",
+        default="one-step",
+        choices=MODES,
+        help="one-step (the paper's) or two-step planning",
+    )
+    planp.add_argument(
+        "--seeds",
+        type=int,
+        default=16,
+        metavar="N",
+        help="number of seeds optimised in parallel (default 16)",
+    )
+    planp.add_argument(
+        "--seed", type=int, default=0, help="random seed of the seed generation (default 0)"
+    )
+    planp.add_argument(
+        "--out", default="results/plan", metavar="DIR", help="output folder (default results/plan)"
+    )
+    planp.set_defaults(func=_plan)
     return parser
 
 

@@ -32,6 +32,18 @@ MODES = ("one-step", "two-step")
 HAND_GEOM_LINKS = ("wrist_roll_link", "hand_palm_link", "hand_l_finger_link", "hand_r_finger_link")
 
 
+TRAJECTORY_SOLVER = SolverConfig(
+    outer_iterations=10,
+    inner_iterations=20,
+    pose_penalty=1000.0,
+    collision_penalty=1e4,
+    penalty_growth=3.0,
+)
+"""Default trajectory solver settings (10 x 20 iterations; fewer leave seeds a few mm short)."""
+IK_SOLVER = SolverConfig(outer_iterations=8, inner_iterations=10, pose_penalty=1000.0)
+"""Default IK solver settings."""
+
+
 @dataclasses.dataclass(frozen=True)
 class PlanConfig:
     """Planner settings (host-side; the solver's own settings are in ``solver``)."""
@@ -54,17 +66,9 @@ class PlanConfig:
     """Std of the Gaussian noise added to seed waypoints, per joint [m, rad]."""
     verify_candidates: int = 16
     """At most this many converged seeds (cheapest first) are checked in MuJoCo."""
-    solver: SolverConfig = SolverConfig(
-        outer_iterations=10,
-        inner_iterations=20,
-        pose_penalty=1000.0,
-        collision_penalty=1e4,
-        penalty_growth=3.0,
-    )
+    solver: SolverConfig = dataclasses.field(default_factory=lambda: TRAJECTORY_SOLVER)
     """Trajectory solver settings."""
-    ik_solver: SolverConfig = SolverConfig(
-        outer_iterations=8, inner_iterations=10, pose_penalty=1000.0
-    )
+    ik_solver: SolverConfig = dataclasses.field(default_factory=lambda: IK_SOLVER)
     """IK solver settings."""
 
 

@@ -42,9 +42,9 @@ from jaxplan.spheres import body_primitives, fit_spheres
 # most (arm, wrist, hand: they work close to the table, the shelf and the object); the large
 # boxy links would need hundreds of spheres at 2 cm (box corners), so they get more.
 PROTRUSION = {
-    "base_link": 0.06,
+    "base_link": 0.045,
     "torso_lift_link": 0.05,
-    "head_tilt_link": 0.06,
+    "head_tilt_link": 0.07,
     "arm_lift_link": 0.045,
 }
 DEFAULT_PROTRUSION = 0.02

@@ -140,6 +140,9 @@
          conservative approximation of the two always overlaps there, while Toyota's rounded
          wrist clears the arm -->
     <exclude body1="arm_flex_link" body2="wrist_roll_link"/>
+    <!-- the upper arm passes 3.2 cm beside the head when vertical and only swings forward, away
+         from it: the real shapes never meet, their conservative spheres would -->
+    <exclude body1="arm_flex_link" body2="head_tilt_link"/>
     <exclude body1="wrist_roll_link" body2="hand_l_finger_link"/>
     <exclude body1="wrist_roll_link" body2="hand_r_finger_link"/>
     <exclude body1="hand_l_finger_link" body2="hand_r_finger_link"/>

@@ -1,0 +1,161 @@
+"""The augmented-Lagrangian solver on problems whose optimum is known, and its batching."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxplan
+from jaxplan import collision
+from jaxplan.problem import build_problem, check_configurations, min_clearance_at
+from jaxplan.solver import SolverConfig, Status, block_tridiagonal_solve, solve, solve_batch
+
+CONFIG = SolverConfig(
+    outer_iterations=12,
+    inner_iterations=30,
+    pose_penalty=1000.0,
+    collision_penalty=1e4,
+    penalty_growth=3.0,
+)
+
+
+def _far_obstacle():
+    return collision.obstacles_from_entries(
+        [collision.rounded_box(np.zeros(3), 0.1, [20.0, 20.0, 0.5], np.eye(3), "far", "far")]
+    )
+
+
+def _palm_target(robot, q):
+    pos, rot = jaxplan.frame_pose(robot, q, "hand_palm_link")
+    return np.asarray(pos), np.asarray(rot)
+
+
+def test_block_tridiagonal_solve_matches_dense():
+    rng = np.random.default_rng(0)
+    T, n = 5, 8
+    D = rng.normal(size=(T, n, n))
+    D = np.einsum("tij,tkj->tik", D, D) + 10 * np.eye(n)
+    U = rng.normal(size=(T - 1, n, n))
+    dense = np.zeros((T * n, T * n))
+    for t in range(T):
+        dense[t * n : (t + 1) * n, t * n : (t + 1) * n] = D[t]
+    for t in range(T - 1):
+        dense[t * n : (t + 1) * n, (t + 1) * n : (t + 2) * n] = U[t]
+        dense[(t + 1) * n : (t + 2) * n, t * n : (t + 1) * n] = U[t].T
+    b = rng.normal(size=(T, n))
+    x = block_tridiagonal_solve(jnp.asarray(D), jnp.asarray(U), jnp.asarray(b))
+    np.testing.assert_allclose(
+        np.asarray(x).reshape(-1), np.linalg.solve(dense, b.reshape(-1)), atol=1e-10
+    )
+
+
+def test_equality_constrained_optimum(scene, robot):
+    """One palm pose at the last waypoint and nothing in the way: the optimum is a straight line
+    in joint space with equal steps, its end on the pose, and the cost gradient at the end
+    orthogonal to the pose constraint's null space (first-order optimality)."""
+    T = 4
+    q0 = scene.q_start
+    goal = q0 + np.array([0.2, -0.1, 0.3, 0.1, -0.4, 0.3, 0.2, -0.2])
+    pos, rot = _palm_target(robot, goal)
+    problem = build_problem(
+        robot, _far_obstacle(), q0, T, [(T, pos, rot)], interp_points=1, margin=0.003
+    )
+    seed = np.linspace(q0, goal, T + 1)[1:] + 0.05
+    result = solve(robot, problem, jnp.asarray(seed), CONFIG)
+    assert int(result.status) == Status.CONVERGED
+    Q = np.asarray(result.waypoints)
+    assert float(result.position_error) < 1e-4 and float(result.rotation_error) < 1e-4
+    line = q0 + np.arange(1, T + 1)[:, None] / T * (Q[-1] - q0)
+    np.testing.assert_allclose(Q, line, atol=2e-4)
+    assert float(result.cost) <= np.sum((goal - q0) ** 2) / T + 1e-6
+    J = np.asarray(jaxplan.frame_jacobian(robot, Q[-1], "hand_palm_link"))
+    null = np.linalg.svd(J)[2][6:]  # the 2 directions that keep the palm where it is
+    np.testing.assert_allclose(null @ (Q[-1] - q0), 0.0, atol=2e-3)
+
+
+def test_inactive_and_active_collision_constraint(scene, robot):
+    """An obstacle far from the straight path changes nothing; one placed on it is avoided."""
+    T, q0 = 3, scene.q_start
+    goal = q0 + np.array([0.6, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    free = build_problem(robot, _far_obstacle(), q0, T, [], interp_points=2, margin=0.003)
+    seed = jnp.asarray(np.linspace(q0, goal, T + 1)[1:])
+    free_result = solve(robot, free, seed, CONFIG)
+    np.testing.assert_allclose(
+        np.asarray(free_result.waypoints), np.tile(q0, (T, 1)), atol=1e-6
+    )  # inactive
+
+    # a post in front of the robot, the start pulled forward through it by a pose constraint
+    palm_goal = _palm_target(robot, goal)
+    post = collision.obstacles_from_entries(
+        [
+            collision.rounded_box(
+                np.array([0.0, 0.0, 0.4]), 0.03, [0.45, 0.3, 0.4], np.eye(3), "post", "post"
+            )
+        ]
+    )
+    blocked = build_problem(robot, post, q0, T, [(T, *palm_goal)], interp_points=2, margin=0.003)
+    result = solve(robot, blocked, seed, CONFIG)
+    assert int(result.status) == Status.CONVERGED
+    configs = check_configurations(blocked, result.waypoints)
+    clear = [float(min_clearance_at(robot, blocked, q, c)) for c, q in enumerate(configs)]
+    assert min(clear) >= 0.0
+    assert float(result.position_error) < 1e-3
+
+
+def test_vmap_equals_loop_and_no_recompilation(scene, robot):
+    T, q0 = 3, scene.q_start
+    goal = q0 + np.array([0.3, 0.1, 0.2, 0.05, -0.3, 0.2, 0.1, 0.0])
+    problem = build_problem(
+        robot, _far_obstacle(), q0, T, [(T, *_palm_target(robot, goal))], interp_points=1
+    )
+    rng = np.random.default_rng(1)
+    seeds = np.linspace(q0, goal, T + 1)[1:][None] + rng.normal(0, 0.05, (3, T, 8))
+    batch = solve_batch(robot, problem, jnp.asarray(seeds), CONFIG)
+    for k in range(3):
+        one = solve(robot, problem, jnp.asarray(seeds[k]), CONFIG)
+        np.testing.assert_allclose(
+            np.asarray(batch.waypoints[k]), np.asarray(one.waypoints), atol=1e-6
+        )
+    before = solve_batch._cache_size()
+    changed = SolverConfig(
+        outer_iterations=12, inner_iterations=30, pose_penalty=500.0, damping=1e-2
+    )
+    solve_batch(robot, problem, jnp.asarray(seeds + 0.01), changed)
+    import dataclasses
+
+    solve_batch(
+        robot,
+        dataclasses.replace(problem, margin=problem.margin + 0.02),
+        jnp.asarray(seeds),
+        CONFIG,
+    )
+    assert solve_batch._cache_size() == before
+
+
+def test_unreachable_pose_is_not_a_success(scene, robot):
+    T, q0 = 2, scene.q_start
+    rot = np.eye(3)
+    problem = build_problem(
+        robot, _far_obstacle(), q0, T, [(T, np.array([0.3, 0.0, 2.5]), rot)], interp_points=0
+    )
+    result = solve(robot, problem, jnp.asarray(np.tile(q0, (T, 1))), CONFIG)
+    assert int(result.status) != Status.CONVERGED
+    assert float(result.position_error) > 0.1
+
+
+@pytest.mark.parametrize("bad", [0, -2])
+def test_bad_waypoint_count(scene, robot, bad):
+    with pytest.raises(jaxplan.ConfigurationError, match="num_waypoints"):
+        build_problem(robot, _far_obstacle(), scene.q_start, bad, [])
+
+
+def test_lbfgs_inner_solver_runs(scene, robot):
+    T, q0 = 3, scene.q_start
+    goal = q0 + np.array([0.2, 0.0, 0.1, 0.05, -0.2, 0.1, 0.1, 0.0])
+    problem = build_problem(
+        robot, _far_obstacle(), q0, T, [(T, *_palm_target(robot, goal))], interp_points=0
+    )
+    config = SolverConfig(
+        outer_iterations=8, inner_iterations=30, inner="lbfgs", pose_penalty=1000.0
+    )
+    result = solve(robot, problem, jnp.asarray(np.linspace(q0, goal, T + 1)[1:]), config)
+    assert float(result.position_error) < 5e-3
