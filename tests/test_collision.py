@@ -146,7 +146,8 @@ def test_sphere_count_and_protrusion_report():
         30 <= len(data["spheres"]) <= 130
     )  # the issue asks for about 30-100; see spheres.json settings
     for link, report in data["report"]["links"].items():
-        assert report["protrusion_sampled_m"] <= report["max_protrusion_setting_m"] + 0.004, link
+        # the final coverage check may grow a sphere by up to half the 12 mm sample spacing
+        assert report["protrusion_sampled_m"] <= report["max_protrusion_setting_m"] + 0.006, link
     links = {s["link"] for s in data["spheres"]}
     assert {"hand_l_finger_link", "hand_r_finger_link"} <= links
 
