@@ -16,6 +16,7 @@ from .kinematics import (
     frame_jacobian,
     frame_pose,
     joint_values,
+    sample_configurations,
 )
 from .scene import Scene, default_scene, load_scene
 
@@ -39,4 +40,5 @@ __all__ = [
     "joint_values",
     "load_scene",
     "planner_limits",
+    "sample_configurations",
 ]

@@ -15,7 +15,6 @@ palm frame (``attach_object``).
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import jax
 import jax.numpy as jnp
@@ -23,14 +22,11 @@ import mujoco
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from ._pytree import static_field as _static
 from .errors import FrameNotFoundError
 from .kinematics import Robot, _batched, _fk_one
 
 _GEOM = mujoco.mjtGeom
-
-
-def _static(**kwargs):
-    return dataclasses.field(metadata={"static": True}, **kwargs)
 
 
 @jax.tree_util.register_dataclass
@@ -198,11 +194,15 @@ def obstacles_from_entries(entries: list[dict]) -> Obstacles:
 # --------------------------------------------------------------------------- signed distances
 
 
+def _safe_sqrt(x: Array) -> Array:
+    """Square root with a finite (zero) gradient at 0."""
+    positive = x > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
+
+
 def _safe_norm(x: Array) -> Array:
     """Euclidean norm over the last axis with a finite (zero) gradient at the origin."""
-    sq = jnp.sum(x * x, axis=-1)
-    positive = sq > 0
-    return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
+    return _safe_sqrt(jnp.sum(x * x, axis=-1))
 
 
 def rounded_box_distance(
@@ -331,7 +331,7 @@ def _clearances_one(
     return Clearances(robot_scene, self_pairs, object_scene, object_robot)
 
 
-@functools.partial(jax.jit, static_argnames=())
+@jax.jit
 def clearances(
     robot: Robot,
     q: Float[Array, "*batch N"],
@@ -393,20 +393,12 @@ def collision_residual_per_sphere_one(
         x = jnp.where(jnp.isfinite(x), x, 1e3)
         return hinge(x, margin) ** 2
 
-    num_spheres = robot.sphere_radius.shape[0]
     per_sphere = jnp.sum(sq(c.robot_scene), axis=1)
     per_sphere = per_sphere.at[robot.self_pairs[:, 0]].add(sq(c.self_pairs))
     rows = [per_sphere]
     if c.object_scene.shape[0]:
         rows.append(jnp.sum(sq(c.object_scene), axis=1) + jnp.sum(sq(c.object_robot), axis=1))
-    total = jnp.concatenate(rows)
-    del num_spheres
-    return _safe_sqrt(total)
-
-
-def _safe_sqrt(x: Array) -> Array:
-    positive = x > 0
-    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
+    return _safe_sqrt(jnp.concatenate(rows))
 
 
 # --------------------------------------------------------------------------- carried objects

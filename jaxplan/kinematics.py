@@ -26,15 +26,12 @@ import mujoco
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from ._pytree import static_field as _static
 from .assets import PLANNING_JOINTS, hsr_spheres, planner_limits
 from .errors import ConfigurationError, FrameNotFoundError
 
 _SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
 _HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
-
-
-def _static(**kwargs):
-    return dataclasses.field(metadata={"static": True}, **kwargs)
 
 
 @jax.tree_util.register_dataclass
@@ -301,6 +298,26 @@ def _frozen(values: np.ndarray):
     return tuple(_frozen(row) for row in values)
 
 
+def sample_configurations(
+    robot: Robot,
+    shape: int | tuple[int, ...],
+    seed: int | np.random.Generator = 0,
+    base_x: tuple[float, float] = (-3.0, 3.0),
+    base_y: tuple[float, float] = (-3.0, 3.0),
+    base_yaw: tuple[float, float] = (-np.pi, np.pi),
+) -> np.ndarray:
+    """Random configurations (host-side), shape (*shape, N): every limited joint uniform in its
+    limits, the unlimited base x, y and yaw uniform in the given ranges."""
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    lower = np.array(robot.q_lower, dtype=np.float64)
+    upper = np.array(robot.q_upper, dtype=np.float64)
+    for k, (lo, hi) in enumerate((base_x, base_y, base_yaw)):
+        if not np.isfinite(lower[k]):
+            lower[k], upper[k] = lo, hi
+    shape = (shape,) if isinstance(shape, int) else tuple(shape)
+    return rng.uniform(lower, upper, size=(*shape, robot.num_q))
+
+
 def _is_descendant(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
     while body > 0:
         if body == ancestor:
@@ -346,8 +363,11 @@ def _batched(fn, native: bool = False):
         _check_q(robot, q)
         batch = q.shape[:-1]
         aux = _broadcast_aux(robot, q, aux)
-        one = (lambda qi, ai: fn(robot, qi, ai, *rest)) if native else None
-        lifted = one if native else jax.vmap(lambda qi, ai: fn(robot, qi, ai, *rest))
+
+        def one(qi, ai):
+            return fn(robot, qi, ai, *rest)
+
+        lifted = one if native else jax.vmap(one)
         flat = lifted(q.reshape(-1, robot.num_q), aux.reshape(-1, aux.shape[-1]))
         return jax.tree_util.tree_map(lambda x: x.reshape(*batch, *x.shape[1:]), flat)
 

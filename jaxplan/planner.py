@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from .collision import attach_object
+from .collision import attach_object, point_obstacle_distance
 from .errors import ConfigurationError, SceneError, choose
 from .grasps import Grasp, grasp_candidates
 from .kinematics import joint_values
@@ -171,15 +171,12 @@ def resolve_task(scene: Scene) -> Task:
     obj_pos, obj_rot = data.geom_xpos[g].copy(), data.geom_xmat[g].reshape(3, 3).copy()
     half = np.array(model.geom_size[g])
     place_pos, place_rot = scene.site_pose(scene.place_target)
-    for i in range(len(obstacles)):  # the place target must be free space
+    inside = np.asarray(point_obstacle_distance(jnp.asarray(place_pos), obstacles)) < 0
+    for i in np.flatnonzero(inside):  # the place target must be free space
         if obstacles.body_names[i] != scene.pick_object and not bool(obstacles.is_plane[i]):
-            from .collision import point_obstacle_distance
-
-            d = float(point_obstacle_distance(jnp.asarray(place_pos), obstacles)[i])
-            if d < 0:
-                raise SceneError(
-                    f"place target {scene.place_target!r} lies inside obstacle {obstacles.names[i]!r}"
-                )
+            raise SceneError(
+                f"place target {scene.place_target!r} lies inside obstacle {obstacles.names[i]!r}"
+            )
     grasps = grasp_candidates(obj_pos, obj_rot, half, scene.q_start[:2], place_pos, place_rot)
     bottom = obj_pos - np.array([0.0, 0.0, half[2] + 0.001])
     place_bottom = place_pos - np.array([0.0, 0.0, half[2] + 0.001])
@@ -197,29 +194,33 @@ def resolve_task(scene: Scene) -> Task:
 
 
 def _problems(
-    task: Task, grasp: Grasp, config: PlanConfig, q_start: np.ndarray
+    task: Task, grasp: Grasp, config: PlanConfig, q_start: np.ndarray, mode: str
 ) -> dict[str, PlanningProblem]:
+    """The IK problems of one grasp and the trajectory problems of ``mode``."""
     robot, obstacles, obj = task.scene.robot, task.obstacles, task.scene.pick_object
     carried = attach_object(task.object_spheres, grasp.palm_T_object)
     common = dict(interp_points=config.interp_points, margin=config.margin, weights=config.weights)
     T, p = config.num_waypoints, config.pick_waypoint
     T2 = config.two_step_waypoints
     supports = dict(pick_support=task.pick_support, place_support=task.place_support)
-    return {
+    problems = {
         "ik_pick": build_problem(robot, obstacles, q_start, 1, [(1, grasp.pick_pos, grasp.pick_rot)],
                                  interp_points=0, margin=config.margin, pick_object=obj, pick_waypoint=1),
         "ik_place": build_problem(robot, obstacles, q_start, 1, [(1, grasp.place_pos, grasp.place_rot)],
                                   interp_points=0, margin=config.margin, pick_object=obj, carried=carried,
                                   carry_from=0, **supports),
-        "one-step": build_problem(robot, obstacles, q_start, T,
+    }  # fmt: skip
+    if mode == "one-step":
+        problems["one-step"] = build_problem(robot, obstacles, q_start, T,
                                   [(p, grasp.pick_pos, grasp.pick_rot), (T, grasp.place_pos, grasp.place_rot)],
                                   pick_object=obj, pick_waypoint=p, carried=carried, carry_from=p,
-                                  **supports, **common),
-        "pick": build_problem(robot, obstacles, q_start, T2, [(T2, grasp.pick_pos, grasp.pick_rot)],
-                              pick_object=obj, pick_waypoint=T2, **common),
-        "place": build_problem(robot, obstacles, q_start, T2, [(T2, grasp.place_pos, grasp.place_rot)],
-                               pick_object=obj, carried=carried, carry_from=0, **supports, **common),
-    }  # fmt: skip
+                                  **supports, **common)  # fmt: skip
+    else:
+        problems["pick"] = build_problem(robot, obstacles, q_start, T2, [(T2, grasp.pick_pos, grasp.pick_rot)],
+                                         pick_object=obj, pick_waypoint=T2, **common)  # fmt: skip
+        problems["place"] = build_problem(robot, obstacles, q_start, T2, [(T2, grasp.place_pos, grasp.place_rot)],
+                                          pick_object=obj, carried=carried, carry_from=0, **supports, **common)  # fmt: skip
+    return problems
 
 
 def _stack(items):
@@ -281,7 +282,7 @@ def plan(
     start = time.perf_counter()
     task = resolve_task(scene)
     robot, q0 = scene.robot, scene.q_start
-    problems = [_problems(task, g, config, q0) for g in task.grasps]
+    problems = [_problems(task, g, config, q0, mode) for g in task.grasps]
     picks, pick_ok = _ik(task, problems, config, "ik_pick", "pick", rng)
     places, place_ok = _ik(task, problems, config, "ik_place", "place", rng)
     # seeds go to the grasps in proportion to how reachable both of their poses are

@@ -29,17 +29,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from ._pytree import static_field as _static
 from .collision import (
     Obstacles,
     SphereSet,
     _safe_sqrt,
 )
 from .errors import ConfigurationError
-from .kinematics import Robot, _fk_one, frame_index
-
-
-def _static(**kwargs):
-    return dataclasses.field(metadata={"static": True}, **kwargs)
+from .kinematics import Robot, _fk_one, _frame_one, frame_index
 
 
 @jax.tree_util.register_dataclass
@@ -299,8 +296,6 @@ def rotation_log(rot: Float[Array, "3 3"]) -> Float[Array, " 3"]:
 def pose_error_one(robot: Robot, q: Array, pos: Array, rot: Array, frame: str, aux: Array) -> Array:
     """Palm pose error at one configuration: position error (world) and rotation log of
     ``R_target^T R`` (in the target frame), 6 entries [m, rad]."""
-    from .kinematics import _frame_one
-
     p, r = _frame_one(robot, q, aux, frame)
     return jnp.concatenate([p - pos, rotation_log(rot.T @ r)])
 

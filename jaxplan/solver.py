@@ -27,6 +27,7 @@ import jax.numpy as jnp
 import optax
 from jaxtyping import Array, Float, Int
 
+from ._pytree import static_field as _static
 from .kinematics import Robot
 from .problem import (
     PlanningProblem,
@@ -35,6 +36,7 @@ from .problem import (
     collision_rows_at,
     cost_residual,
     min_clearance_at,
+    pose_error_one,
     pose_residual,
 )
 
@@ -48,10 +50,6 @@ class Status(enum.IntEnum):
     """Constraints still violated and no longer improving."""
     ITERATION_LIMIT = 2
     """Constraints still violated but still improving when the iterations ran out."""
-
-
-def _static(**kwargs):
-    return dataclasses.field(metadata={"static": True}, **kwargs)
 
 
 @jax.tree_util.register_dataclass
@@ -114,7 +112,7 @@ class _Multipliers:
     mu_collision: Array
 
 
-def _merit_parts(robot, problem, Q, lam: _Multipliers):
+def _merit_parts(robot, problem, Q):
     cost = cost_residual(problem, Q)
     pose = pose_residual(robot, problem, Q)
     configs = check_configurations(problem, Q)
@@ -125,7 +123,7 @@ def _merit_parts(robot, problem, Q, lam: _Multipliers):
 
 
 def _merit(robot, problem, Q, lam: _Multipliers) -> Array:
-    cost, pose, rows = _merit_parts(robot, problem, Q, lam)
+    cost, pose, rows = _merit_parts(robot, problem, Q)
     return (
         jnp.sum(cost**2)
         + 0.5 * lam.mu_pose * jnp.sum((pose + lam.pose / lam.mu_pose) ** 2)
@@ -152,8 +150,6 @@ def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Mu
         idx = jnp.array(problem.pose_waypoints) - 1
 
         def pose_at(q, p, r):
-            from .problem import pose_error_one
-
             return pose_error_one(robot, q, p, r, problem.palm_frame, robot.aux_default)
 
         qs = Q[idx]
@@ -300,7 +296,7 @@ def solve(
     def outer(_, carry):
         Q, lam, prev_pose, prev_col, _ = carry
         Q = inner(robot, problem, Q, lam, config)
-        _, pose, rows = _merit_parts(robot, problem, Q, lam)
+        _, pose, rows = _merit_parts(robot, problem, Q)
         v_pose = jnp.max(jnp.abs(pose), initial=0.0)
         v_col = jnp.max(rows, initial=0.0)
         lam = _Multipliers(

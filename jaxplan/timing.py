@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from ._pytree import static_field as _static
 from .errors import ConfigurationError
 from .kinematics import Robot, frame_index, frame_jacobian
 
@@ -43,10 +44,6 @@ _X_MAX = 1e10
 """Largest squared path speed [1/s^2]; only reached on segments along which nothing moves."""
 _SAMPLE_BLOCK = 128
 """Default sample counts are rounded up to a multiple of this, to share compiled shapes."""
-
-
-def _static(**kwargs):
-    return dataclasses.field(metadata={"static": True}, **kwargs)
 
 
 @jax.tree_util.register_dataclass

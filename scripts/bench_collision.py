@@ -33,9 +33,7 @@ from __future__ import annotations
 
 import argparse
 import functools
-import statistics
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import jax
@@ -43,6 +41,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxplan
+from jaxplan import sample_configurations
+from jaxplan.benchmarking import time_calls, timing_summary
 from jaxplan.collision import (
     attach_object,
     collision_residual_one,
@@ -93,31 +93,6 @@ def parse_args() -> argparse.Namespace:
         name = "bench_collision_quick.json" if args.quick else "bench_collision.json"
         args.out = Path("results") / name
     return args
-
-
-def random_configurations(robot: jaxplan.Robot, n: int, seed: int) -> np.ndarray:
-    """``n`` configurations near the table: base x, y in BASE_X, BASE_Y, yaw in [-pi, pi], arm
-    uniform in its limits."""
-    lower = np.array(robot.q_lower, dtype=np.float64)
-    upper = np.array(robot.q_upper, dtype=np.float64)
-    (lower[0], upper[0]), (lower[1], upper[1]) = BASE_X, BASE_Y
-    lower[2], upper[2] = -np.pi, np.pi
-    rng = np.random.default_rng(seed)
-    return rng.uniform(lower, upper, size=(n, robot.num_q)).astype(np.float32)
-
-
-def time_calls(fn: Callable[[], object], max_repeats: int, budget_s: float) -> list[float]:
-    """Warm ``fn`` up once, then time calls until ``budget_s`` is spent (3 to ``max_repeats``)."""
-    fn()
-    times: list[float] = []
-    start = time.perf_counter()
-    while len(times) < max(3, max_repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-        if len(times) >= 3 and (len(times) >= max_repeats or t0 - start > budget_s):
-            break
-    return times
 
 
 # --- JAX ------------------------------------------------------------------------------------
@@ -228,21 +203,13 @@ def bench_cell(ctx: dict, variant, residual, with_object, op, q_dev, args) -> di
 
     if key not in ctx["times"]:  # a smaller batch of this cell may have timed these already
         ctx["times"][key] = time_calls(fn, args.repeats, args.budget)
-    times = ctx["times"][key]
-    scale = batch / timed
-    median = statistics.median(times) * scale
-    rate = batch / median
+    summary = timing_summary(ctx["times"][key], batch, timed)
+    rate = summary["configs_per_s"]
     return {
         **row,
+        **summary,
         "skipped": None,
-        "timed_configs": timed,
-        "extrapolated": timed != batch,
         "timed_chunked": timed > args.chunk,
-        "repeats": len(times),
-        "median_s": median,
-        "p95_s": float(np.percentile(times, 95)) * scale,
-        "configs_per_s": rate,
-        "us_per_config": median / batch * 1e6,
         "residual_entries_per_s": rate * length,
         "jacobian_entries_per_s": rate * length * robot.num_q if jacobian else None,
     }
@@ -337,8 +304,10 @@ def main() -> None:
             ),
         },
     }
-    q_all = random_configurations(robot, max(args.batch_sizes), args.seed)
-    q_check = random_configurations(robot, 256, args.seed + 1)
+    q_all = sample_configurations(robot, max(args.batch_sizes), args.seed, BASE_X, BASE_Y).astype(
+        np.float32
+    )
+    q_check = sample_configurations(robot, 256, args.seed + 1, BASE_X, BASE_Y).astype(np.float32)
     check = checks(robot, obstacles, carried, obstacles_carried, q_check, args.margin)
 
     rows = []

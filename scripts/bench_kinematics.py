@@ -29,7 +29,6 @@ Run from the repository root::
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -42,6 +41,8 @@ import pytorch_kinematics as pk
 import torch
 
 import jaxplan
+from jaxplan import sample_configurations
+from jaxplan.benchmarking import time_calls, timing_summary
 from jaxplan.results import run_metadata, write_json_atomic
 
 DEFAULT_BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384, 65536)
@@ -50,7 +51,7 @@ FRAME = "hand_palm_link"
 GOAL_BATCH = 4096
 GOAL_VS_MUJOCO = 10.0
 GOAL_VS_PK = 5.0
-BASE_XY_RANGE = 2.0
+BASE_XY = (-2.0, 2.0)
 TORSO_RATIO = 0.5  # torso_lift_joint = 0.5 * arm_lift_joint (pk ignores <mimic>)
 
 
@@ -72,46 +73,6 @@ def parse_args() -> argparse.Namespace:
         name = "bench_kinematics_quick.json" if args.quick else "bench_kinematics.json"
         args.out = Path("results") / name
     return args
-
-
-def random_configurations(robot: jaxplan.Robot, n: int, seed: int) -> np.ndarray:
-    """``n`` configurations: base x, y in [-2, 2] m, yaw in [-pi, pi], arm uniform in limits."""
-    lower = np.array(robot.q_lower, dtype=np.float64)
-    upper = np.array(robot.q_upper, dtype=np.float64)
-    lower[:2], upper[:2] = -BASE_XY_RANGE, BASE_XY_RANGE
-    lower[2], upper[2] = -np.pi, np.pi
-    rng = np.random.default_rng(seed)
-    return rng.uniform(lower, upper, size=(n, robot.num_q)).astype(np.float32)
-
-
-def time_calls(fn: Callable[[], object], max_repeats: int, budget_s: float) -> list[float]:
-    """Warm ``fn`` up once, then time calls until ``budget_s`` is spent (3 to ``max_repeats``)."""
-    fn()
-    times: list[float] = []
-    start = time.perf_counter()
-    while len(times) < max(3, max_repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-        if len(times) >= 3 and (len(times) >= max_repeats or t0 - start > budget_s):
-            break
-    return times
-
-
-def summarize(times: list[float], batch: int, timed_configs: int) -> dict:
-    """Per-call statistics, scaled from ``timed_configs`` to ``batch`` configurations."""
-    scale = batch / timed_configs
-    median = statistics.median(times) * scale
-    return {
-        "batch": batch,
-        "timed_configs": timed_configs,
-        "extrapolated": timed_configs != batch,
-        "repeats": len(times),
-        "median_s": median,
-        "p95_s": float(np.percentile(times, 95)) * scale,
-        "configs_per_s": batch / median,
-        "us_per_config": median / batch * 1e6,
-    }
 
 
 # --- JAX ------------------------------------------------------------------------------------
@@ -253,7 +214,7 @@ def bench_batch(scene, chain, serial, q: np.ndarray, values: np.ndarray, args) -
     for method, (callables, timed) in methods.items():
         for op, fn in callables.items():
             times = time_calls(fn, args.repeats, args.budget)
-            rows.append({"method": method, "op": op, **summarize(times, batch, timed)})
+            rows.append({"method": method, "op": op, **timing_summary(times, batch, timed)})
     return rows
 
 
@@ -346,7 +307,9 @@ def main() -> None:
     wall_start = time.perf_counter()
     scene = jaxplan.default_scene()
     chain, serial = build_pk_chains()
-    q_all = random_configurations(scene.robot, max(args.batch_sizes), args.seed)
+    q_all = sample_configurations(
+        scene.robot, max(args.batch_sizes), args.seed, BASE_XY, BASE_XY
+    ).astype(np.float32)
     values_all = np.asarray(jaxplan.joint_values(scene.robot, q_all), dtype=np.float64)
     check = agreement(scene, chain, serial, q_all[:64], values_all[:64])
 

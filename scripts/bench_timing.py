@@ -27,6 +27,7 @@ import toppra as ta
 
 import jaxplan
 from jaxplan import timing
+from jaxplan.benchmarking import HSR_EXAMPLE_PATHS, time_calls
 from jaxplan.results import run_metadata, write_json_atomic
 
 jax.config.update("jax_enable_x64", True)
@@ -34,22 +35,6 @@ logging.getLogger("toppra").setLevel(logging.WARNING)
 
 GOAL_RATIO = 1.10
 TOPPRA_POINTS_PER_SEGMENT = 200
-HSR_PATHS = {
-    "table_to_shelf": [
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.57, 0.0],
-        [0.3, 0.0, 0.0, 0.1, -1.2, 0.0, -0.4, 0.0],
-        [0.4, 0.05, 0.0, 0.12, -1.5, 0.0, -0.1, 0.0],
-        [0.35, 0.1, 0.5, 0.3, -1.2, 0.0, -0.3, 0.0],
-        [0.3, 0.6, 1.57, 0.6, -0.5, 0.0, -1.0, 0.0],
-    ],
-    "turn_around": [
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.57, 0.0],
-        [0.5, -0.2, -0.4, 0.05, -1.0, 0.3, -0.6, 0.5],
-        [0.55, -0.25, -0.45, 0.02, -1.8, 0.0, 0.2, 0.0],
-        [0.2, 0.2, 1.0, 0.3, -0.8, 0.0, -0.8, 0.0],
-        [-0.2, 0.8, 2.0, 0.45, -0.6, 0.0, -0.9, 1.57],
-    ],
-}
 
 
 def parse_args() -> argparse.Namespace:
@@ -74,10 +59,9 @@ def parse_args() -> argparse.Namespace:
 
 def random_paths(robot: jaxplan.Robot, count: int, num_waypoints: int, seed: int) -> np.ndarray:
     """Waypoints uniform in the joint limits; base within 1 m and yaw within pi of the origin."""
-    lower = np.where(np.isfinite(robot.q_lower), robot.q_lower, [-1.0, -1.0, -np.pi, 0, 0, 0, 0, 0])
-    upper = np.where(np.isfinite(robot.q_upper), robot.q_upper, [1.0, 1.0, np.pi, 0, 0, 0, 0, 0])
-    rng = np.random.default_rng(seed)
-    return rng.uniform(lower, upper, size=(count, num_waypoints, robot.num_q))
+    return jaxplan.sample_configurations(
+        robot, (count, num_waypoints), seed, (-1.0, 1.0), (-1.0, 1.0)
+    )
 
 
 def toppra_duration(waypoints: np.ndarray, vlim: np.ndarray, alim: np.ndarray) -> float:
@@ -133,12 +117,7 @@ def speed(robot, args) -> list[dict]:
                     timing.time_parameterize(robot, w, points_per_segment=args.points_per_segment)
                 )
 
-            call()
-            times = []
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                call()
-                times.append(time.perf_counter() - t0)
+            times = time_calls(call, args.repeats, budget_s=float("inf"))
             median = statistics.median(times)
             rows.append(
                 {
@@ -157,7 +136,7 @@ def main() -> None:
     args = parse_args()
     wall = time.perf_counter()
     robot = jaxplan.default_scene().robot
-    comparisons = compare(robot, {k: np.array(v) for k, v in HSR_PATHS.items()}, args)
+    comparisons = compare(robot, {k: np.array(v) for k, v in HSR_EXAMPLE_PATHS.items()}, args)
     for num_waypoints in args.waypoints:
         paths = random_paths(robot, args.num_random, num_waypoints, args.seed)
         named = {f"random_{num_waypoints}_{i}": w for i, w in enumerate(paths)}

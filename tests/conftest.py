@@ -26,7 +26,4 @@ def robot(scene) -> jaxplan.Robot:
 
 def random_configurations(robot: jaxplan.Robot, count: int, seed: int = 0) -> np.ndarray:
     """In-limit configurations of the planning joints; the unlimited base within a few metres."""
-    rng = np.random.default_rng(seed)
-    lower = np.where(np.isfinite(robot.q_lower), robot.q_lower, [-3.0, -3.0, -np.pi, 0, 0, 0, 0, 0])
-    upper = np.where(np.isfinite(robot.q_upper), robot.q_upper, [3.0, 3.0, np.pi, 0, 0, 0, 0, 0])
-    return rng.uniform(lower, upper, size=(count, robot.num_q))
+    return jaxplan.sample_configurations(robot, count, seed)

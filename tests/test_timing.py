@@ -11,30 +11,13 @@ import scipy.interpolate
 
 import jaxplan
 from jaxplan import timing
+from jaxplan.benchmarking import HSR_EXAMPLE_PATHS
 
 ta = pytest.importorskip("toppra")
 logging.getLogger("toppra").setLevel(logging.WARNING)
 
 PICK = 2
 """Index of the pick waypoint in the HSR-like paths."""
-HSR_PATHS = {
-    # start, pre-grasp above the table, pick, lift away, place at the shelf
-    "table_to_shelf": [
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.57, 0.0],
-        [0.3, 0.0, 0.0, 0.1, -1.2, 0.0, -0.4, 0.0],
-        [0.4, 0.05, 0.0, 0.12, -1.5, 0.0, -0.1, 0.0],
-        [0.35, 0.1, 0.5, 0.3, -1.2, 0.0, -0.3, 0.0],
-        [0.3, 0.6, 1.57, 0.6, -0.5, 0.0, -1.0, 0.0],
-    ],
-    # a low pick to the side, then turning round to place behind the start
-    "turn_around": [
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.57, 0.0],
-        [0.5, -0.2, -0.4, 0.05, -1.0, 0.3, -0.6, 0.5],
-        [0.55, -0.25, -0.45, 0.02, -1.8, 0.0, 0.2, 0.0],
-        [0.2, 0.2, 1.0, 0.3, -0.8, 0.0, -0.8, 0.0],
-        [-0.2, 0.8, 2.0, 0.45, -0.6, 0.0, -0.9, 1.57],
-    ],
-}
 RANDOM_SEEDS = (0, 1, 2)
 NUM_WAYPOINTS = 5
 
@@ -48,7 +31,7 @@ def random_path(robot: jaxplan.Robot, seed: int) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def paths(robot) -> dict[str, np.ndarray]:
-    named = {name: np.array(w) for name, w in HSR_PATHS.items()}
+    named = {name: np.array(w) for name, w in HSR_EXAMPLE_PATHS.items()}
     named.update({f"random_{seed}": random_path(robot, seed) for seed in RANDOM_SEEDS})
     return named
 
