@@ -12,6 +12,7 @@ than the intended ones, poses within 1 mm and 0.01 rad, limits held).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 
 import jax
@@ -25,7 +26,7 @@ from .grasps import Grasp, grasp_candidates
 from .kinematics import joint_values
 from .problem import PlanningProblem, build_problem, rotation_log
 from .scene import Scene
-from .seeds import ik_restarts, interpolate_seeds, solve_ik, wrap_near
+from .seeds import ik_restarts, interpolate_seeds, wrap_near
 from .solver import SolverConfig, Status, solve
 
 MODES = ("one-step", "two-step")
@@ -33,14 +34,15 @@ HAND_GEOM_LINKS = ("wrist_roll_link", "hand_palm_link", "hand_l_finger_link", "h
 
 
 TRAJECTORY_SOLVER = SolverConfig(
-    outer_iterations=10,
-    inner_iterations=20,
+    outer_iterations=6,
+    inner_iterations=15,
     pose_penalty=1000.0,
     collision_penalty=1e4,
     penalty_growth=3.0,
 )
-"""Default trajectory solver settings (10 x 20 iterations; fewer leave seeds a few mm short)."""
-IK_SOLVER = SolverConfig(outer_iterations=8, inner_iterations=10, pose_penalty=1000.0)
+"""Default trajectory solver settings (at most 6 x 15 iterations; on 16 seeds of the default
+scene 14 converge, against 13 at 5 x 10 and 9 with a 10x weaker pose merit)."""
+IK_SOLVER = SolverConfig(outer_iterations=5, inner_iterations=8, pose_penalty=1000.0)
 """Default IK solver settings."""
 
 
@@ -54,7 +56,7 @@ class PlanConfig:
     """One-step: the waypoint with the pick pose (the place pose is at T)."""
     two_step_waypoints: int = 5
     """Two-step: waypoints of each of the two plans."""
-    interp_points: int = 3
+    interp_points: int = 5
     """Collision check points between consecutive waypoints (besides the waypoints)."""
     margin: float = 0.005
     """Collision margin of the sphere model [m] (the spheres themselves are conservative)."""
@@ -227,23 +229,37 @@ def _stack(items):
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *items)
 
 
-_solve_per_seed = jax.jit(jax.vmap(solve, in_axes=(None, 0, 0, None)))
-"""One problem per seed (grasps differ in data, not structure), one compiled call."""
+solve_seeds = jax.jit(jax.vmap(solve, in_axes=(None, 0, 0, None)))
+"""The pure compiled core: ``solve_seeds(robot, problems, seeds, solver_config)`` optimises one
+seed (T, 8) per problem, problems stacked along a leading axis (grasps and tasks differ in data,
+not in structure, so seeds of several grasps and tasks share one call)."""
 
 
 def _ik(task: Task, problems, config: PlanConfig, key: str, target: str, rng):
     """IK solutions per grasp, cheapest first: the converged ones (the best few if none
-    converged), and how many converged."""
+    converged), and how many converged. Every grasp's restarts are solved in one call."""
     robot = task.scene.robot
-    out, counts = [], []
-    for grasp, probs in zip(task.grasps, problems, strict=True):
+    starts = []
+    for grasp in task.grasps:
         pos, rot = (
             (grasp.pick_pos, grasp.pick_rot)
             if target == "pick"
             else (grasp.place_pos, grasp.place_rot)
         )
-        starts = ik_restarts(robot, pos, rot, config.ik_restarts, rng, float(task.scene.q_start[2]))
-        q, ok, cost = solve_ik(robot, probs[key], starts, config.ik_solver)
+        starts.append(
+            ik_restarts(robot, pos, rot, config.ik_restarts, rng, float(task.scene.q_start[2]))
+        )
+    batch = _stack([probs[key] for probs in problems for _ in range(config.ik_restarts)])
+    result = solve_seeds(
+        robot, batch, jnp.asarray(np.concatenate(starts))[:, None], config.ik_solver
+    )
+    q_all = np.asarray(result.waypoints[:, 0])
+    ok_all = np.asarray(result.status) == Status.CONVERGED
+    cost_all = np.asarray(result.cost)
+    out, counts = [], []
+    for g in range(len(task.grasps)):
+        part = slice(g * config.ik_restarts, (g + 1) * config.ik_restarts)
+        q, ok, cost = q_all[part], ok_all[part], cost_all[part]
         order = np.argsort(np.where(ok, cost, np.inf))
         good = order[ok[order]]
         out.append(q[good] if len(good) else q[order[:2]])
@@ -259,6 +275,156 @@ def _pairs(sols_a, sols_b, grasp_of_seed, rng, yaw0):
     return a, b
 
 
+@dataclasses.dataclass
+class _Prepared:
+    """One task's host-side preparation: problems, IK and seeds."""
+
+    scene: Scene
+    task: Task
+    mode: str
+    config: PlanConfig
+    problems: list[dict[str, PlanningProblem]]
+    grasp_of_seed: np.ndarray
+    q_place: np.ndarray
+    seeds: np.ndarray
+    rng: np.random.Generator
+    start: float
+
+
+def _check_arguments(mode: str, num_seeds, config: PlanConfig) -> None:
+    choose("mode", mode, MODES)
+    if not isinstance(num_seeds, int | np.integer) or num_seeds < 1:
+        raise ConfigurationError(f"num_seeds must be a positive integer; got {num_seeds!r}")
+    if not 1 <= config.pick_waypoint < config.num_waypoints:
+        raise ConfigurationError(
+            f"pick_waypoint must be in 1..{config.num_waypoints - 1}; got {config.pick_waypoint}"
+        )
+
+
+def _prepare(scene: Scene, mode: str, num_seeds: int, key, config: PlanConfig) -> _Prepared:
+    start = time.perf_counter()
+    seed_int = (
+        int(jax.random.randint(key, (), 0, 2**31 - 1)) if isinstance(key, jax.Array) else int(key)
+    )
+    rng = np.random.default_rng(seed_int)
+    task = resolve_task(scene)
+    q0 = scene.q_start
+    problems = [_problems(task, g, config, q0, mode) for g in task.grasps]
+    picks, pick_ok = _ik(task, problems, config, "ik_pick", "pick", rng)
+    places, place_ok = _ik(task, problems, config, "ik_place", "place", rng)
+    # seeds go to the grasps in proportion to how reachable both of their poses are
+    weight = np.minimum(pick_ok, place_ok).astype(float) + 1e-3
+    grasp_of_seed = rng.choice(len(task.grasps), size=num_seeds, p=weight / weight.sum())
+    first = min(num_seeds, len(task.grasps))
+    grasp_of_seed[:first] = np.argsort(-weight)[:first]
+    q_pick, q_place = _pairs(picks, places, grasp_of_seed, rng, float(q0[2]))
+    noise = np.asarray(config.noise)
+    if mode == "one-step":
+        T, p = config.num_waypoints, config.pick_waypoint
+        seeds = interpolate_seeds(q0, [(p, q_pick), (T, q_place)], T, noise, rng)
+    else:
+        T2 = config.two_step_waypoints
+        seeds = interpolate_seeds(q0, [(T2, q_pick)], T2, noise, rng)
+    return _Prepared(scene, task, mode, config, problems, grasp_of_seed, q_place, seeds, rng, start)
+
+
+def _solve_stacked(robot, batches: list, seeds: list[np.ndarray], solver: SolverConfig) -> list:
+    """One compiled call over the seeds of several tasks; results split back per task."""
+    try:
+        batch = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *batches)
+    except ValueError as err:
+        raise ConfigurationError(
+            "tasks planned together must have the same structure (obstacles, spheres, "
+            f"waypoints); plan them separately: {err}"
+        ) from err
+    result = solve_seeds(robot, batch, jnp.asarray(np.concatenate(seeds)), solver)
+    bounds = np.cumsum([0] + [len(s) for s in seeds])
+    return [
+        jax.tree_util.tree_map(lambda x, a=a, b=b: x[a:b], result)
+        for a, b in itertools.pairwise(bounds)
+    ]
+
+
+def plan_many(
+    scenes: list[Scene],
+    mode: str = "one-step",
+    num_seeds: int = 64,
+    key: int | jax.Array = 0,
+    config: PlanConfig | None = None,
+) -> list[Plan]:
+    """Plan several tasks (e.g. one scene with its object at different places) at once: the
+    seeds of all tasks are optimised in one compiled call. The tasks must share their
+    structure (the same robot, obstacle count and settings). Each ``Plan``'s planning time is
+    the time until the whole batch was done."""
+    config = config or PlanConfig()
+    _check_arguments(mode, num_seeds, config)
+    if not scenes:
+        raise ConfigurationError("plan_many needs at least one scene")
+    robot = scenes[0].robot
+    preps = [_prepare(sc, mode, num_seeds, key, config) for sc in scenes]
+    if mode == "one-step":
+        batches = [_stack([p.problems[g]["one-step"] for g in p.grasp_of_seed]) for p in preps]
+        results = _solve_stacked(robot, batches, [p.seeds for p in preps], config.solver)
+        outcomes = []
+        for p, result in zip(preps, results, strict=True):
+            q0 = p.scene.q_start
+            waypoints = np.concatenate(
+                [np.broadcast_to(q0, (num_seeds, 1, 8)), np.asarray(result.waypoints)], axis=1
+            )
+            outcomes.append((waypoints, result, config.pick_waypoint, config.num_waypoints))
+    else:
+        T2 = config.two_step_waypoints
+        batches = [_stack([p.problems[g]["pick"] for g in p.grasp_of_seed]) for p in preps]
+        firsts = _solve_stacked(robot, batches, [p.seeds for p in preps], config.solver)
+        batches2, seeds2 = [], []
+        for p, first in zip(preps, firsts, strict=True):
+            q_mid = np.asarray(first.waypoints[:, -1])
+            q_place = p.q_place.copy()
+            q_place[:, 2] = wrap_near(q_place[:, 2], q_mid[:, 2])
+            noise = np.asarray(config.noise)
+            seeds2.append(
+                np.stack(
+                    [
+                        interpolate_seeds(q_mid[s], [(T2, q_place[s : s + 1])], T2, noise, p.rng)[0]
+                        for s in range(num_seeds)
+                    ]
+                )
+            )
+            batches2.append(
+                _stack(
+                    [
+                        dataclasses.replace(p.problems[g]["place"], q_start=jnp.asarray(q_mid[s]))
+                        for s, g in enumerate(p.grasp_of_seed)
+                    ]
+                )
+            )
+        seconds = _solve_stacked(robot, batches2, seeds2, config.solver)
+        outcomes = []
+        for p, first, second in zip(preps, firsts, seconds, strict=True):
+            q0 = p.scene.q_start
+            waypoints = np.concatenate(
+                [
+                    np.broadcast_to(q0, (num_seeds, 1, 8)),
+                    np.asarray(first.waypoints),
+                    np.asarray(second.waypoints),
+                ],
+                axis=1,
+            )
+            fields = jax.tree_util.tree_map(
+                lambda a, b: jnp.maximum(a, b), first, second
+            )  # worst of the two plans (status codes: 0 is success)
+            fields = dataclasses.replace(
+                fields,
+                cost=first.cost + second.cost,
+                min_clearance=jnp.minimum(first.min_clearance, second.min_clearance),
+            )
+            outcomes.append((waypoints, fields, T2, 2 * T2))
+    return [
+        _finish(p, waypoints, fields, pick_wp, place_wp)
+        for p, (waypoints, fields, pick_wp, place_wp) in zip(preps, outcomes, strict=True)
+    ]
+
+
 def plan(
     scene: Scene,
     mode: str = "one-step",
@@ -267,80 +433,11 @@ def plan(
     config: PlanConfig | None = None,
 ) -> Plan:
     """Plan a pick-and-place for ``num_seeds`` seeds and return every seed's result."""
-    choose("mode", mode, MODES)
-    if not isinstance(num_seeds, int | np.integer) or num_seeds < 1:
-        raise ConfigurationError(f"num_seeds must be a positive integer; got {num_seeds!r}")
-    config = config or PlanConfig()
-    if not 1 <= config.pick_waypoint < config.num_waypoints:
-        raise ConfigurationError(
-            f"pick_waypoint must be in 1..{config.num_waypoints - 1}; got {config.pick_waypoint}"
-        )
-    seed_int = (
-        int(jax.random.randint(key, (), 0, 2**31 - 1)) if isinstance(key, jax.Array) else int(key)
-    )
-    rng = np.random.default_rng(seed_int)
-    start = time.perf_counter()
-    task = resolve_task(scene)
-    robot, q0 = scene.robot, scene.q_start
-    problems = [_problems(task, g, config, q0, mode) for g in task.grasps]
-    picks, pick_ok = _ik(task, problems, config, "ik_pick", "pick", rng)
-    places, place_ok = _ik(task, problems, config, "ik_place", "place", rng)
-    # seeds go to the grasps in proportion to how reachable both of their poses are
-    weight = np.minimum(pick_ok, place_ok).astype(float) + 1e-3
-    grasp_of_seed = rng.choice(len(task.grasps), size=num_seeds, p=weight / weight.sum())
-    grasp_of_seed[: min(num_seeds, len(task.grasps))] = np.argsort(-weight)[
-        : min(num_seeds, len(task.grasps))
-    ]
-    q_pick, q_place = _pairs(picks, places, grasp_of_seed, rng, float(q0[2]))
-    noise = np.asarray(config.noise)
+    return plan_many([scene], mode=mode, num_seeds=num_seeds, key=key, config=config)[0]
 
-    if mode == "one-step":
-        T, p = config.num_waypoints, config.pick_waypoint
-        seeds = interpolate_seeds(q0, [(p, q_pick), (T, q_place)], T, noise, rng)
-        batch = _stack([problems[g]["one-step"] for g in grasp_of_seed])
-        result = _solve_per_seed(robot, batch, jnp.asarray(seeds), config.solver)
-        waypoints = np.concatenate(
-            [np.broadcast_to(q0, (num_seeds, 1, 8)), np.asarray(result.waypoints)], axis=1
-        )
-        fields = result
-        pick_wp, place_wp = p, T
-    else:
-        T2 = config.two_step_waypoints
-        seeds = interpolate_seeds(q0, [(T2, q_pick)], T2, noise, rng)
-        batch = _stack([problems[g]["pick"] for g in grasp_of_seed])
-        first = _solve_per_seed(robot, batch, jnp.asarray(seeds), config.solver)
-        q_mid = np.asarray(first.waypoints[:, -1])
-        q_place[:, 2] = wrap_near(q_place[:, 2], q_mid[:, 2])
-        seeds2 = np.stack(
-            [
-                interpolate_seeds(q_mid[s], [(T2, q_place[s : s + 1])], T2, noise, rng)[0]
-                for s in range(num_seeds)
-            ]
-        )
-        batch2 = _stack(
-            [
-                dataclasses.replace(problems[g]["place"], q_start=jnp.asarray(q_mid[s]))
-                for s, g in enumerate(grasp_of_seed)
-            ]
-        )
-        second = _solve_per_seed(robot, batch2, jnp.asarray(seeds2), config.solver)
-        waypoints = np.concatenate(
-            [
-                np.broadcast_to(q0, (num_seeds, 1, 8)),
-                np.asarray(first.waypoints),
-                np.asarray(second.waypoints),
-            ],
-            axis=1,
-        )
-        fields = jax.tree_util.tree_map(
-            lambda a, b: jnp.maximum(a, b), first, second
-        )  # worst of the two plans (status codes: 0 is success)
-        fields = dataclasses.replace(
-            fields,
-            cost=first.cost + second.cost,
-            min_clearance=jnp.minimum(first.min_clearance, second.min_clearance),
-        )
-        pick_wp, place_wp = T2, 2 * T2
+
+def _finish(p: _Prepared, waypoints, fields, pick_wp: int, place_wp: int) -> Plan:
+    """Verify the converged seeds (cheapest first) and assemble the Plan."""
     status = np.asarray(fields.status)
     cost = np.asarray(fields.cost)
     verified: dict[int, dict] = {}
@@ -350,27 +447,27 @@ def plan(
         for s in np.argsort(np.where(status == Status.CONVERGED, cost, np.inf))
         if status[s] == Status.CONVERGED
     ]
-    for s in order[: config.verify_candidates]:
+    for s in order[: p.config.verify_candidates]:
         report = verify_trajectory(
-            task, waypoints[s], pick_wp, place_wp, task.grasps[grasp_of_seed[s]]
+            p.task, waypoints[s], pick_wp, place_wp, p.task.grasps[p.grasp_of_seed[s]]
         )
         verified[s] = report
         if report["ok"]:
             best = s
             break
-    elapsed = time.perf_counter() - start
+    elapsed = time.perf_counter() - p.start
     return Plan(
-        mode=mode,
-        scene=str(scene.path),
-        joint_names=robot.planning_joint_names,
+        mode=p.mode,
+        scene=str(p.scene.path),
+        joint_names=p.scene.robot.planning_joint_names,
         waypoints=waypoints,
         status=status,
         cost=cost,
         position_error=np.asarray(fields.position_error),
         rotation_error=np.asarray(fields.rotation_error),
         min_clearance=np.asarray(fields.min_clearance),
-        grasp=grasp_of_seed,
-        grasps=task.grasps,
+        grasp=p.grasp_of_seed,
+        grasps=p.task.grasps,
         verified=verified,
         best=best,
         pick_waypoint=pick_wp,
@@ -388,11 +485,13 @@ def verify_trajectory(
     pick_waypoint: int,
     place_waypoint: int,
     grasp: Grasp,
-    points_per_segment: int = 10,
+    resolution: float = 0.005,
 ) -> dict:
     """Check a trajectory with MuJoCo on the real geometry: poses at the pick and place
     waypoints (1 mm, 0.01 rad), joint limits, and contacts along the waypoints and their
-    straight-line interpolation. Allowed contacts: the pick object with the hand (approach and
+    straight-line interpolation, sampled so finely that no point of the robot or of the carried
+    object moves more than ``resolution`` [m] between two samples (a bound from the joint
+    steps and the robot's reach). Allowed contacts: the pick object with the hand (approach and
     carrying), with its support right after the pick and with the rack on the way in."""
     scene = task.scene
     model, robot = scene.model, scene.robot
@@ -409,12 +508,16 @@ def verify_trajectory(
     if np.any(waypoints < lower - 1e-9) or np.any(waypoints > upper + 1e-9):
         problems.append("joint limits exceeded")
     T = waypoints.shape[0] - 1
+    # robot joint values are affine in q (couplings are linear): interpolate them directly
+    waypoint_joints = np.asarray(joint_values(robot, jnp.asarray(waypoints)))
     pose_errors = {}
     for label, t, pos, rot in (
         ("pick", pick_waypoint, grasp.pick_pos, grasp.pick_rot),
         ("place", place_waypoint, grasp.place_pos, grasp.place_rot),
     ):
-        _set_state(scene, data, waypoints[t], adr, None, obj_adr, palm)
+        _set_state(
+            scene, data, np.asarray(joint_values(robot, waypoints[t])), adr, None, obj_adr, palm
+        )
         err_p = float(np.linalg.norm(data.xpos[palm] - pos))
         err_r = float(
             np.linalg.norm(rotation_log(jnp.asarray(rot.T @ data.xmat[palm].reshape(3, 3))))
@@ -423,43 +526,53 @@ def verify_trajectory(
         if err_p > 1e-3 or err_r > 1e-2:
             problems.append(f"{label} pose error {err_p * 1e3:.2f} mm, {err_r:.4f} rad")
     worst = None
+    robot_geom = np.isin(model.geom_bodyid, list(robot_bodies))
+    hand_geom = np.isin(model.geom_bodyid, list(hand_bodies))
+    obj_geom = model.geom_bodyid == obj_body
     for seg in range(T):
-        for k in range(points_per_segment + (seg == T - 1)):
-            alpha = k / points_per_segment
-            q = (1 - alpha) * waypoints[seg] + alpha * waypoints[seg + 1]
-            carrying = seg >= pick_waypoint
+        samples = _samples_for(waypoints[seg], waypoints[seg + 1], resolution)
+        alpha = np.arange(samples + (seg == T - 1))[:, None] / samples
+        joints = (1 - alpha) * waypoint_joints[seg] + alpha * waypoint_joints[seg + 1]
+        carrying = seg >= pick_waypoint
+        # pairs that are intended on this segment (the object's own, by geom of its partner)
+        allowed_partner = np.zeros(model.ngeom, bool)
+        if seg >= pick_waypoint - 1:
+            allowed_partner |= hand_geom  # the hand around the object: approach and carrying
+        if not carrying:
+            allowed_partner |= ~robot_geom  # the object resting where it stands
+        if seg == pick_waypoint:
+            allowed_partner[geom_id[task.pick_support]] = True  # lifting it off its support
+        if seg == T - 1:
+            allowed_partner[geom_id[task.place_support]] = True  # setting it down on the rack
+        for k in range(len(joints)):
             _set_state(
-                scene, data, q, adr, grasp.palm_T_object if carrying else None, obj_adr, palm
+                scene,
+                data,
+                joints[k],
+                adr,
+                grasp.palm_T_object if carrying else None,
+                obj_adr,
+                palm,
             )
-            for c in data.contact[: data.ncon]:
-                if c.dist >= 0:
-                    continue
-                b1, b2 = model.geom_bodyid[c.geom1], model.geom_bodyid[c.geom2]
-                bodies = {b1, b2}
-                if not (bodies & robot_bodies or obj_body in bodies):
-                    continue
-                if obj_body in bodies:
-                    other_geom = c.geom2 if b1 == obj_body else c.geom1
-                    other = model.geom_bodyid[other_geom]
-                    if other in hand_bodies and seg >= pick_waypoint - 1:
-                        continue  # the hand around the object: final approach and carrying
-                    if not carrying and other not in robot_bodies:
-                        continue  # the object resting where it stands
-                    if other_geom == geom_id[task.pick_support] and seg == pick_waypoint:
-                        continue  # lifting it off its support
-                    if other_geom == geom_id[task.place_support] and seg == T - 1:
-                        continue  # setting it down on the rack
-                contact = (
-                    model.geom(c.geom1).name,
-                    model.geom(c.geom2).name,
-                    round(float(c.dist), 4),
-                )
-                if worst is None or c.dist < worst[2]:
-                    worst = (*contact[:2], float(c.dist))
-                problems.append(
-                    f"contact {contact[0]} / {contact[1]} ({contact[2]} m) on segment {seg}"
-                )
-                break
+            n = data.ncon
+            if n == 0:
+                continue
+            g1, g2 = data.contact.geom1[:n], data.contact.geom2[:n]
+            dist = data.contact.dist[:n]
+            involved = robot_geom[g1] | robot_geom[g2] | obj_geom[g1] | obj_geom[g2]
+            partner = np.where(obj_geom[g1], g2, np.where(obj_geom[g2], g1, -1))
+            intended = (partner >= 0) & allowed_partner[np.maximum(partner, 0)]
+            bad = np.flatnonzero((dist < 0) & involved & ~intended)
+            if len(bad) == 0:
+                continue
+            c = bad[np.argmin(dist[bad])]
+            contact = (model.geom(g1[c]).name, model.geom(g2[c]).name, float(dist[c]))
+            if worst is None or contact[2] < worst[2]:
+                worst = contact
+            problems.append(
+                f"contact {contact[0]} / {contact[1]} ({round(contact[2], 4)} m) on segment {seg}"
+            )
+            break
     return {
         "ok": not problems,
         "problems": problems[:10],
@@ -468,10 +581,26 @@ def verify_trajectory(
     }
 
 
-def _set_state(scene, data, q, adr, palm_T_object, obj_adr, palm) -> None:
-    model, robot = scene.model, scene.robot
+REACH_RADIUS = 1.4
+"""Farthest any point of the robot (carried object included) gets from the base's vertical
+axis and from the arm's joint axes [m]; it bounds how far a point moves per radian."""
+
+
+def _samples_for(q_a: np.ndarray, q_b: np.ndarray, resolution: float) -> int:
+    """Samples on the straight segment q_a -> q_b so that no point moves more than
+    ``resolution`` between two: base translation plus lift (times 1.5: the torso follows at
+    half speed) plus reach times the rotation of the yaw and arm joints."""
+    step = np.abs(np.asarray(q_b) - np.asarray(q_a))
+    bound = step[0] + step[1] + 1.5 * step[3] + REACH_RADIUS * (step[2] + np.sum(step[4:]))
+    return max(2, int(np.ceil(bound / resolution)))
+
+
+def _set_state(scene, data, joints, adr, palm_T_object, obj_adr, palm) -> None:
+    """The start state with the robot's joints at ``joints`` (``robot.joint_names`` order) and
+    the object in the palm if given; kinematics and collision detection only."""
+    model = scene.model
     data.qpos[:] = scene.qpos_start
-    data.qpos[adr] = np.asarray(joint_values(robot, q))
+    data.qpos[adr] = joints
     if palm_T_object is not None:
         mujoco.mj_kinematics(model, data)
         p_palm, r_palm = data.xpos[palm], data.xmat[palm].reshape(3, 3)
@@ -480,4 +609,5 @@ def _set_state(scene, data, q, adr, palm_T_object, obj_adr, palm) -> None:
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, (r_palm @ r).reshape(-1))
         data.qpos[obj_adr + 3 : obj_adr + 7] = quat
-    mujoco.mj_forward(model, data)
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_collision(model, data)

@@ -54,6 +54,9 @@ class PlanningProblem:
     """Per check point: index (0..T) of the waypoint it goes to (equal for a waypoint itself)."""
     palm_frame: str = _static()
     """The constrained frame."""
+    jacobian_rows: int = _static()
+    """Collision rows (the largest ones) whose Jacobian a Gauss-Newton step uses per check
+    point."""
 
     q_start: Float[Array, " N"]
     """Fixed start configuration [m, rad]."""
@@ -131,6 +134,7 @@ def build_problem(
     pick_support: str | None = None,
     place_support: str | None = None,
     palm_frame: str = "hand_palm_link",
+    jacobian_rows: int = 16,
 ) -> PlanningProblem:
     """Assemble a problem on the host.
 
@@ -143,10 +147,14 @@ def build_problem(
             scene there.
         pick_support / place_support: obstacles the carried object may touch right after the
             pick (first carried segment) and on the last segment and at the last waypoint.
+        jacobian_rows: how many collision rows per check point (the largest) a Gauss-Newton
+            step linearises; rows beyond them are still in the merit.
     """
     frame_index(robot, palm_frame)
     if num_waypoints < 1:
         raise ConfigurationError(f"num_waypoints must be at least 1; got {num_waypoints}")
+    if jacobian_rows < 1:
+        raise ConfigurationError(f"jacobian_rows must be at least 1; got {jacobian_rows}")
     for t, _, _ in pose_targets:
         if not 1 <= t <= num_waypoints:
             raise ConfigurationError(f"pose waypoint {t} is outside 1..{num_waypoints}")
@@ -185,6 +193,7 @@ def build_problem(
         check_from=tuple(a for a, _, _ in points),
         check_to=tuple(b for _, b, _ in points),
         palm_frame=palm_frame,
+        jacobian_rows=int(jacobian_rows),
         q_start=jnp.asarray(q_start),
         weights=jnp.asarray(weights),
         q_lower=robot.q_lower,
@@ -343,11 +352,12 @@ def _box_distance_and_gradient(points: Array, obstacles) -> tuple[Array, Array]:
 
 def _collision_terms(robot: Robot, problem: PlanningProblem, q: Array, c, with_jacobian: bool):
     """Masked clearances of every checked pair at check point ``c`` and, on request, the rows'
-    Jacobian. Returns (rows (R,), jacobian (R, N) or None, smallest clearance)."""
+    Jacobian. Returns (rows (R,), jacobian (R, N) or None, smallest clearance).
+
+    The Jacobian is computed for the ``problem.jacobian_rows`` largest rows only (the others are
+    left zero): a row is zero, with zero gradient, unless one of its pairs is within the margin,
+    and few are at once, so this keeps the exact Gauss-Newton terms at a fraction of the cost."""
     centres = _sphere_centres(robot, problem, q)
-    dcentres = None
-    if with_jacobian:
-        dcentres = jax.jacfwd(lambda x: _sphere_centres(robot, problem, x))(q)  # (S+K, 3, N)
     radius = problem.sphere_radius
     m = problem.margin
     group = problem.sphere_group  # 0 robot, 1 hand, 2 carried
@@ -362,29 +372,40 @@ def _collision_terms(robot: Robot, problem: PlanningProblem, q: Array, c, with_j
         problem.sphere_skip_planes[:, None] & problem.obstacles.is_plane[None]
     )
     obs_mask = obs_mask & problem.obstacles.active[None]
-    d, g = _box_distance_and_gradient(centres, problem.obstacles)
-    d = d - radius[:, None]
-    h = jnp.where(obs_mask, jnp.maximum(m - d, 0.0), 0.0)
-    partner = problem.partner
     pair_mask = problem.partner_valid & (~problem.partner_needs_carry | problem.carrying[c])
-    diff = centres[:, None, :] - centres[partner]
-    dist2 = jnp.sum(diff**2, axis=-1)
-    pos = dist2 > 0
-    dist = jnp.sqrt(jnp.where(pos, dist2, 1.0)) * pos
-    u = diff / jnp.where(pos, dist, 1.0)[..., None]
-    d_pair = dist - radius[:, None] - radius[partner]
-    hp = jnp.where(pair_mask, jnp.maximum(m - d_pair, 0.0), 0.0)
+
+    def hinges(centres_s, partners, radius_s, obs_mask_s, pair_mask_s):
+        """Obstacle and pair hinges of some spheres, and what their gradients need."""
+        d, grad = _box_distance_and_gradient(centres_s, problem.obstacles)
+        d = d - radius_s[:, None]
+        h = jnp.where(obs_mask_s, jnp.maximum(m - d, 0.0), 0.0)
+        diff = centres_s[:, None, :] - centres[partners]
+        dist2 = jnp.sum(diff**2, axis=-1)
+        pos = dist2 > 0
+        dist = jnp.sqrt(jnp.where(pos, dist2, 1.0)) * pos
+        u = diff / jnp.where(pos, dist, 1.0)[..., None]
+        d_pair = dist - radius_s[:, None] - radius[partners]
+        hp = jnp.where(pair_mask_s, jnp.maximum(m - d_pair, 0.0), 0.0)
+        return d, grad, h, d_pair, u, hp
+
+    d, _, h, d_pair, _, hp = hinges(centres, problem.partner, radius, obs_mask, pair_mask)
     rows = _safe_sqrt(jnp.sum(h**2, axis=1) + jnp.sum(hp**2, axis=1))
     smallest = jnp.minimum(
         jnp.min(jnp.where(obs_mask, d, jnp.inf)), jnp.min(jnp.where(pair_mask, d_pair, jnp.inf))
     )
     if not with_jacobian:
         return rows, None, smallest
-    a_vec = -jnp.einsum("so,soi->si", h, g)  # d(row^2 / 2)/d centre_s from obstacles
-    b_vec = -hp[..., None] * u  # (S, K, 3) from pairs, w.r.t. centre_s (minus w.r.t. partner)
-    grad = jnp.einsum("si,sin->sn", a_vec + jnp.sum(b_vec, axis=1), dcentres)
-    grad = grad - jnp.einsum("ski,skin->sn", b_vec, dcentres[partner])
-    jac = grad / jnp.where(rows > 0, rows, 1.0)[:, None]
+    k = min(problem.jacobian_rows, rows.shape[0])
+    _, sel = jax.lax.top_k(rows, k)
+    partners = problem.partner[sel]
+    _, g, h, _, u, hp = hinges(centres[sel], partners, radius[sel], obs_mask[sel], pair_mask[sel])
+    dcentres = jax.jacfwd(lambda x: _sphere_centres(robot, problem, x))(q)  # (S+K, 3, N)
+    a_vec = -jnp.sum(h[..., None] * g, axis=1)  # d(row^2 / 2)/d centre_s from obstacles
+    b_vec = -hp[..., None] * u  # (k, K, 3) from pairs, w.r.t. centre_s (minus w.r.t. partner)
+    grad = jnp.einsum("si,sin->sn", a_vec + jnp.sum(b_vec, axis=1), dcentres[sel])
+    grad = grad - jnp.einsum("ski,skin->sn", b_vec, dcentres[partners])
+    jac_sel = grad / jnp.where(rows[sel] > 0, rows[sel], 1.0)[:, None]
+    jac = jnp.zeros((rows.shape[0], q.shape[0]), q.dtype).at[sel].set(jac_sel)
     return rows, jac, smallest
 
 

@@ -3,18 +3,15 @@
 IK is the planner's own problem with one waypoint (``T = 1``): the pose equality, the joint
 limits and the collision rows at that configuration, the cost pulling towards the start. It is
 solved from random restarts that place the base around the target (facing it, at arm's length)
-with random arm joints, all restarts in one vmapped call. Trajectory seeds interpolate linearly
+with random arm joints (the planner solves all restarts of all grasps in one vmapped call). Trajectory seeds interpolate linearly
 from the start through a pick solution to a place solution, plus Gaussian noise.
 """
 
 from __future__ import annotations
 
-import jax.numpy as jnp
 import numpy as np
 
 from .kinematics import Robot
-from .problem import PlanningProblem
-from .solver import SolverConfig, Status, solve_batch
 
 REACH = (0.45, 0.75)
 """Distance range of the base centre behind the palm target along the approach [m]."""
@@ -54,18 +51,6 @@ def ik_restarts(
 def wrap_near(angle: np.ndarray, reference: float) -> np.ndarray:
     """``angle`` shifted by multiples of 2 pi to within pi of ``reference``."""
     return reference + (np.asarray(angle) - reference + np.pi) % (2 * np.pi) - np.pi
-
-
-def solve_ik(
-    robot: Robot, problem: PlanningProblem, restarts: np.ndarray, config: SolverConfig
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """IK solutions (K, N), whether each converged (K,), and their costs (K,)."""
-    result = solve_batch(robot, problem, jnp.asarray(restarts)[:, None, :], config)
-    return (
-        np.asarray(result.waypoints[:, 0]),
-        np.asarray(result.status) == Status.CONVERGED,
-        np.asarray(result.cost),
-    )
 
 
 def interpolate_seeds(

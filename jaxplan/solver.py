@@ -6,11 +6,16 @@ collision rows, which are >= 0 and zero iff clear by the margin) enter the merit
 updated (``lambda += mu h``) and the penalty grows by ``penalty_growth`` for the groups whose
 violation did not fall below a quarter of the previous one (the classical rule).
 
-Inner loop: Levenberg-Marquardt on that sum of squares (the SQP step of a least-squares merit);
-joint limits are a box onto which every step is projected. The normal equations are
-block-tridiagonal (T blocks of 8 x 8: each residual touches one or two consecutive waypoints) and
-are solved by a block Thomas recursion, never forming the dense Jacobian. Alternatively the inner
-loop is L-BFGS from optax on the same merit (``SolverConfig(inner="lbfgs")``).
+Inner loop (the SQP step): Gauss-Newton / Levenberg-Marquardt on the cost and the collision
+terms, with the linearised pose equalities enforced exactly in every step (a KKT system solved
+through the Schur complement of its 6 rows per pose), so the pose errors converge quadratically;
+steps are accepted on an exact-penalty merit. Joint limits are a box onto which every step is
+projected. The normal equations are block-tridiagonal (T blocks of 8 x 8: each residual touches
+one or two consecutive waypoints) and are solved by a block Thomas recursion, never forming the
+dense Jacobian. Alternatively the inner loop is L-BFGS from optax on the augmented-Lagrangian
+merit, pose equalities included (``SolverConfig(inner="lbfgs")``).
+
+The outer loop stops early once every seed of a vmapped batch satisfies its constraints.
 
 Everything is in ``lax`` loops with static counts; tolerances and penalties are array leaves, so
 changing numbers never recompiles. Per seed the result holds a status, the cost and the largest
@@ -64,7 +69,7 @@ class SolverConfig:
     inner: str = _static(default="gauss-newton")
     """``"gauss-newton"`` (Levenberg-Marquardt, block-tridiagonal) or ``"lbfgs"`` (optax)."""
     pose_penalty: float | Array = 100.0
-    """Initial penalty of the pose equalities."""
+    """Initial penalty of the pose equalities (L-BFGS; Gauss-Newton enforces them in each step)."""
     collision_penalty: float | Array = 100.0
     """Initial penalty of the collision rows."""
     penalty_growth: float | Array = 10.0
@@ -73,6 +78,9 @@ class SolverConfig:
     """Largest penalty."""
     damping: float | Array = 1e-3
     """Initial Levenberg-Marquardt damping (relative to the normal matrix' diagonal)."""
+    pose_merit_weight: float | Array = 1000.0
+    """Gauss-Newton: weight of the pose errors' norms in the merit that accepts steps (an exact
+    penalty: larger than the constraints' multipliers)."""
     position_tolerance: float | Array = 1e-3
     """Largest palm position error of a converged seed [m]."""
     rotation_tolerance: float | Array = 1e-2
@@ -132,8 +140,9 @@ def _merit(robot, problem, Q, lam: _Multipliers) -> Array:
 
 
 def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Multipliers):
-    """Gauss-Newton normal equations of the merit: block diagonal D (T, n, n), super-diagonal U
-    (T-1, n, n), gradient g (T, n); and the merit itself."""
+    """Gauss-Newton normal equations of the cost and collision terms: block diagonal D
+    (T, n, n), super-diagonal U (T-1, n, n), gradient g (T, n) and their merit; and the pose
+    errors e (P, 6) with their Jacobians J (P, 6, n) (the step enforces them separately)."""
     T, n = Q.shape
     dtype = Q.dtype
     w2 = problem.weights**2
@@ -145,7 +154,9 @@ def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Mu
     g = step - jnp.concatenate([step[1:], jnp.zeros((1, n), dtype)], axis=0)
     merit = jnp.sum(cost_residual(problem, Q) ** 2)
 
-    # pose equalities: one waypoint each
+    # pose equalities: one waypoint each (errors and Jacobians only)
+    e = jnp.zeros((0, 6), dtype)
+    J = jnp.zeros((0, 6, n), dtype)
     if problem.pose_waypoints:
         idx = jnp.array(problem.pose_waypoints) - 1
 
@@ -155,10 +166,6 @@ def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Mu
         qs = Q[idx]
         e = jax.vmap(pose_at)(qs, problem.pose_pos, problem.pose_rot)
         J = jax.vmap(jax.jacfwd(pose_at))(qs, problem.pose_pos, problem.pose_rot)  # (P, 6, n)
-        shifted = lam.mu_pose * e + lam.pose
-        D = D.at[idx].add(0.5 * lam.mu_pose * jnp.einsum("pri,prj->pij", J, J))
-        g = g.at[idx].add(0.5 * jnp.einsum("pri,pr->pi", J, shifted))
-        merit = merit + 0.5 * lam.mu_pose * jnp.sum((e + lam.pose / lam.mu_pose) ** 2)
 
     # collision rows: each check point lies between two waypoints
     configs = check_configurations(problem, Q)
@@ -182,12 +189,15 @@ def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Mu
     if T > 1:
         both = (a > 0) & (b > a)
         U = U.at[jnp.clip(a - 1, 0, T - 2)].add(jnp.where(both, wa * wb, 0.0)[:, None, None] * H)
-    return D, U, g, merit
+    return D, U, g, merit, e, J
 
 
 def block_tridiagonal_solve(D: Array, U: Array, b: Array) -> Array:
     """Solve the symmetric block-tridiagonal system with diagonal blocks D (T, n, n),
-    super-diagonal blocks U (T-1, n, n) (block (t, t+1)) and right-hand side b (T, n)."""
+    super-diagonal blocks U (T-1, n, n) (block (t, t+1)) and right-hand side b (T, n) or
+    several right-hand sides b (T, n, m)."""
+    if b.ndim == 2:
+        return block_tridiagonal_solve(D, U, b[..., None])[..., 0]
     T = D.shape[0]
     if T == 1:
         return jnp.linalg.solve(D[0], b[0])[None]
@@ -214,36 +224,63 @@ def block_tridiagonal_solve(D: Array, U: Array, b: Array) -> Array:
     return jnp.concatenate([xs, x_last[None]])
 
 
+def constrained_step(D: Array, U: Array, g: Array, idx: Array, e: Array, J: Array) -> Array:
+    """The SQP step: minimise ``0.5 d^T H d + g^T d`` subject to ``e_p + J_p d[idx_p] = 0`` for
+    every pose p, with H block-tridiagonal (D, U). Solved through the Schur complement of the
+    6P constraint rows: ``H d = -g - A^T nu``, ``(A H^-1 A^T) nu = e - A H^-1 g``."""
+    T, n = g.shape
+    P = e.shape[0]
+    if P == 0:
+        return block_tridiagonal_solve(D, U, -g)
+    # A^T as 6P columns, each nonzero only at its pose's waypoint
+    at = jnp.zeros((T, n, P, 6), g.dtype).at[idx, :, jnp.arange(P), :].set(jnp.swapaxes(J, 1, 2))
+    rhs = jnp.concatenate([-g[..., None], at.reshape(T, n, 6 * P)], axis=-1)
+    x = block_tridiagonal_solve(D, U, rhs)
+    h_g, h_a = x[..., 0], x[..., 1:]  # H^-1 (-g), H^-1 A^T
+
+    def apply_a(v):  # A v for v (T, n, ...)
+        return jnp.einsum("pri,pi...->pr...", J, v[idx]).reshape((6 * P, *v.shape[2:]))
+
+    schur = apply_a(h_a) + 1e-12 * jnp.eye(6 * P, dtype=g.dtype)
+    nu = jnp.linalg.solve(schur, e.reshape(-1) + apply_a(h_g))
+    return h_g - h_a @ nu
+
+
 def _project(problem: PlanningProblem, Q: Array) -> Array:
     return jnp.clip(Q, problem.q_lower, problem.q_upper)
 
 
 def _gauss_newton(robot, problem, Q, lam, config: SolverConfig):
+    """Levenberg-Marquardt SQP steps: the collision and cost terms are linearised into the
+    damped block-tridiagonal normal equations, the pose equalities are enforced to first order
+    exactly in every step; a step is accepted if it lowers the exact-penalty merit
+    ``cost + collision AL terms + pose_merit_weight * sum_p ||e_p||``."""
     _T, n = Q.shape
-    D, U, g, merit = _normal_equations(robot, problem, Q, lam)
+    idx = jnp.array(problem.pose_waypoints, dtype=jnp.int32) - 1
+
+    def linearise(Q):
+        D, U, g, merit, e, J = _normal_equations(robot, problem, Q, lam)
+        merit = merit + config.pose_merit_weight * jnp.sum(jnp.linalg.norm(e, axis=-1))
+        return D, U, g, merit, e, J
 
     def step(_, state):
-        Q, D, U, g, merit, damping = state
+        Q, (D, U, g, merit, e, J), damping = state
         diag = jnp.diagonal(D, axis1=1, axis2=2)
         damped = D + (damping * diag + 1e-9)[:, :, None] * jnp.eye(n)
-        delta = block_tridiagonal_solve(damped, U, -g)
+        delta = constrained_step(damped, U, g, idx, e, J)
         Q_new = _project(problem, Q + delta)
-        D_new, U_new, g_new, merit_new = _normal_equations(robot, problem, Q_new, lam)
-        accept = merit_new < merit
-
-        def pick(a, b):
-            return jnp.where(accept, a, b)
-
+        lin_new = linearise(Q_new)
+        accept = lin_new[3] < merit
+        lin = jax.tree_util.tree_map(
+            lambda a, b: jnp.where(accept, a, b), lin_new, (D, U, g, merit, e, J)
+        )
         return (
-            pick(Q_new, Q),
-            pick(D_new, D),
-            pick(U_new, U),
-            pick(g_new, g),
-            pick(merit_new, merit),
+            jnp.where(accept, Q_new, Q),
+            lin,
             jnp.where(accept, damping * 0.3, damping * 5.0),
         )
 
-    state = (Q, D, U, g, merit, jnp.asarray(config.damping, Q.dtype))
+    state = (Q, linearise(Q), jnp.asarray(config.damping, Q.dtype))
     state = jax.lax.fori_loop(0, config.inner_iterations, step, state)
     return state[0]
 
@@ -293,8 +330,8 @@ def solve(
     )
     inner = _lbfgs if config.inner == "lbfgs" else _gauss_newton
 
-    def outer(_, carry):
-        Q, lam, prev_pose, prev_col, _ = carry
+    def outer(carry):
+        k, Q, lam, prev_pose, prev_col, _ = carry
         Q = inner(robot, problem, Q, lam, config)
         _, pose, rows = _merit_parts(robot, problem, Q)
         v_pose = jnp.max(jnp.abs(pose), initial=0.0)
@@ -314,11 +351,16 @@ def solve(
             ),
         )
         improvement = (prev_pose + prev_col) - (v_pose + v_col)
-        return Q, lam, v_pose, v_col, improvement
+        return k + 1, Q, lam, v_pose, v_col, improvement
+
+    def keep_going(carry):
+        k, _, _, v_pose, v_col, _ = carry
+        done = (v_pose <= 0.5 * config.position_tolerance) & (v_col <= 0.0)
+        return (k < config.outer_iterations) & ~done
 
     big = jnp.asarray(jnp.inf, Q.dtype)
-    Q, lam, _, _, improvement = jax.lax.fori_loop(
-        0, config.outer_iterations, outer, (Q, lam, big, big, big)
+    _, Q, lam, _, _, improvement = jax.lax.while_loop(
+        keep_going, outer, (jnp.asarray(0), Q, lam, big, big, big)
     )
     pos, rot, clearance = _violations(robot, problem, Q)
     ok = (

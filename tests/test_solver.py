@@ -1,13 +1,28 @@
 """The augmented-Lagrangian solver on problems whose optimum is known, and its batching."""
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxplan
 from jaxplan import collision
-from jaxplan.problem import build_problem, check_configurations, min_clearance_at
-from jaxplan.solver import SolverConfig, Status, block_tridiagonal_solve, solve, solve_batch
+from jaxplan.problem import (
+    build_problem,
+    check_configurations,
+    collision_rows_and_jacobian_at,
+    collision_rows_at,
+    min_clearance_at,
+)
+from jaxplan.solver import (
+    SolverConfig,
+    Status,
+    block_tridiagonal_solve,
+    constrained_step,
+    solve,
+    solve_batch,
+)
 
 CONFIG = SolverConfig(
     outer_iterations=12,
@@ -120,8 +135,6 @@ def test_vmap_equals_loop_and_no_recompilation(scene, robot):
         outer_iterations=12, inner_iterations=30, pose_penalty=500.0, damping=1e-2
     )
     solve_batch(robot, problem, jnp.asarray(seeds + 0.01), changed)
-    import dataclasses
-
     solve_batch(
         robot,
         dataclasses.replace(problem, margin=problem.margin + 0.02),
@@ -159,3 +172,71 @@ def test_lbfgs_inner_solver_runs(scene, robot):
     )
     result = solve(robot, problem, jnp.asarray(np.linspace(q0, goal, T + 1)[1:]), config)
     assert float(result.position_error) < 5e-3
+
+
+def test_constrained_step_solves_the_kkt_system():
+    """The Schur-complement step equals the dense KKT solution of
+    min 0.5 d'Hd + g'd  s.t.  e + A d = 0."""
+    rng = np.random.default_rng(2)
+    T, n, P = 4, 8, 2
+    D = rng.normal(size=(T, n, n))
+    D = np.einsum("tij,tkj->tik", D, D) + 5 * np.eye(n)
+    U = 0.3 * rng.normal(size=(T - 1, n, n))
+    g = rng.normal(size=(T, n))
+    idx = np.array([1, 3])
+    J = rng.normal(size=(P, 6, n))
+    e = rng.normal(size=(P, 6))
+    H = np.zeros((T * n, T * n))
+    for t in range(T):
+        H[t * n : (t + 1) * n, t * n : (t + 1) * n] = D[t]
+    for t in range(T - 1):
+        H[t * n : (t + 1) * n, (t + 1) * n : (t + 2) * n] = U[t]
+        H[(t + 1) * n : (t + 2) * n, t * n : (t + 1) * n] = U[t].T
+    A = np.zeros((6 * P, T * n))
+    for p, t in enumerate(idx):
+        A[6 * p : 6 * p + 6, t * n : (t + 1) * n] = J[p]
+    kkt = np.block([[H, A.T], [A, np.zeros((6 * P, 6 * P))]])
+    expected = np.linalg.solve(kkt, np.concatenate([-g.reshape(-1), -e.reshape(-1)]))[: T * n]
+    step = constrained_step(*(jnp.asarray(x) for x in (D, U, g, idx, e, J)))
+    np.testing.assert_allclose(np.asarray(step).reshape(-1), expected, atol=1e-9)
+
+
+def test_collision_jacobian_matches_central_differences(scene, robot):
+    """The closed-form Jacobian of the collision rows equals central differences of the rows
+    (float64), for every row when all rows are linearised and for the largest rows (the rest
+    zero) with the default row budget."""
+    from jaxplan.planner import PlanConfig, _problems, resolve_task
+
+    task = resolve_task(scene)
+    full = _problems(task, task.grasps[0], PlanConfig(), scene.q_start, "one-step")["one-step"]
+    rng = np.random.default_rng(3)
+    # configurations that put the arm into the table and the hand near the objects
+    q = scene.q_start + np.array([0.35, 0.0, 0.0, 0.05, -1.2, 0.0, 0.3, 0.0])
+    tested = 0
+    for k in range(6):
+        qk = jnp.asarray(q + rng.normal(0, 0.05, 8))
+        c = 4 + k  # waypoint and carried check points alike
+        rows = np.asarray(collision_rows_at(robot, full, qk, c))
+        assert (rows > 0).sum() >= 2
+        step = 1e-6
+        auto = np.stack(
+            [
+                (
+                    np.asarray(collision_rows_at(robot, full, qk + step * unit, c))
+                    - np.asarray(collision_rows_at(robot, full, qk - step * unit, c))
+                )
+                / (2 * step)
+                for unit in np.eye(8)
+            ],
+            axis=1,
+        )
+        for budget in (rows.shape[0], full.jacobian_rows):
+            problem = dataclasses.replace(full, jacobian_rows=budget)
+            r, jac = collision_rows_and_jacobian_at(robot, problem, qk, c)
+            np.testing.assert_allclose(np.asarray(r), rows, atol=1e-12)
+            top = np.argsort(-rows)[: min(budget, (rows > 0).sum())]
+            np.testing.assert_allclose(np.asarray(jac)[top], auto[top], atol=1e-6)
+            rest = np.setdiff1d(np.arange(len(rows)), np.argsort(-rows)[:budget])
+            assert np.all(np.asarray(jac)[rest] == 0)
+        tested += 1
+    assert tested == 6

@@ -1,0 +1,138 @@
+"""Planning on the default scene, batched tasks, recompilation, and honest failures.
+
+Successes are checked by MuJoCo on the real geometry (``verify_trajectory``), independently of
+the sphere model the solver used.
+"""
+
+import copy
+import dataclasses
+
+import numpy as np
+import pytest
+
+import jaxplan
+from jaxplan import planner
+from jaxplan.planner import plan, plan_many, resolve_task, verify_trajectory
+from jaxplan.scenarios import random_scene
+
+SEEDS = 8
+
+
+@pytest.fixture(scope="module", params=["one-step", "two-step"])
+def planned(request, scene):
+    return plan(scene, mode=request.param, num_seeds=SEEDS, key=0)
+
+
+def test_both_modes_succeed_on_the_default_scene(planned, scene):
+    assert planned.success, {s: r["problems"] for s, r in planned.verified.items()}
+    T = 10
+    assert planned.waypoints.shape == (SEEDS, T + 1, 8)
+    # one-step: pick at 5 of 10; two-step: 5 + 5 waypoints, the pick plan ending at 5
+    assert (planned.pick_waypoint, planned.place_waypoint) == (5, 10)
+    np.testing.assert_allclose(planned.waypoints[:, 0], np.tile(scene.q_start, (SEEDS, 1)))
+    # an independent re-check of the returned best with MuJoCo's collision detection
+    task = resolve_task(scene)
+    best = planned.best
+    report = verify_trajectory(
+        task,
+        planned.waypoints[best],
+        planned.pick_waypoint,
+        planned.place_waypoint,
+        planned.grasps[planned.grasp[best]],
+        resolution=0.0025,
+    )
+    assert report["ok"], report["problems"]
+    assert max(report["pose_errors"]["pick"]) < 1e-2
+    assert report["pose_errors"]["pick"][0] <= 1e-3
+    assert report["pose_errors"]["place"][0] <= 1e-3
+    lower, upper = np.asarray(scene.robot.q_lower), np.asarray(scene.robot.q_upper)
+    assert np.all(planned.waypoints[best] >= lower - 1e-9)
+    assert np.all(planned.waypoints[best] <= upper + 1e-9)
+
+
+def test_batched_tasks_equal_single_plans_and_do_not_recompile(scene):
+    """Two randomised tasks in one compiled call give the same seeds' results as planning them
+    one by one, and planning another task with the same structure compiles nothing new."""
+    scenes = [random_scene(1, scene), random_scene(2, scene)]
+    config = planner.PlanConfig(verify_candidates=2)
+    together = plan_many(scenes, num_seeds=2, key=3, config=config)
+    alone = [plan(s, num_seeds=2, key=3, config=config) for s in scenes]
+    for a, b in zip(together, alone, strict=True):
+        np.testing.assert_allclose(a.waypoints, b.waypoints, atol=1e-6)
+        np.testing.assert_array_equal(a.status, b.status)
+    before = planner.solve_seeds._cache_size()
+    plan(random_scene(3, scene), num_seeds=2, key=5, config=config)
+    assert planner.solve_seeds._cache_size() == before
+
+
+def _raised_table_scene(scene, height):
+    """The default scene with the table (and everything on it) lifted to ``height``."""
+    model = copy.deepcopy(scene.model)
+    table = model.body("table").id
+    lift = height - 0.40
+    model.body_pos[table, 2] += lift
+    qpos = scene.qpos_start.copy()
+    for name in scene.object_names():
+        body = model.body(name).id
+        y = model.jnt_qposadr[model.body_jntadr[body]]
+        if qpos[y] < 1.0:  # on the table
+            qpos[y + 2] += lift
+    return dataclasses.replace(scene, model=model, qpos_start=qpos)
+
+
+def test_unreachable_object_is_reported_not_faked(scene):
+    high = _raised_table_scene(scene, 2.3)
+    result = plan(high, num_seeds=2)
+    assert not result.success and result.best is None
+    assert all(not r["ok"] for r in result.verified.values())
+
+
+def test_place_target_inside_an_obstacle_is_an_error(scene):
+    model = copy.deepcopy(scene.model)
+    site = model.site(scene.place_target).id
+    model.site_pos[site] = [0.0, 0.0, 1.04]  # inside the top rack's board
+    bad = dataclasses.replace(scene, model=model)
+    with pytest.raises(jaxplan.SceneError, match="inside obstacle"):
+        plan(bad, num_seeds=1)
+
+
+def test_object_floating_in_the_air_is_an_error(scene):
+    qpos = scene.qpos_start.copy()
+    model = scene.model
+    body = model.body(scene.pick_object).id
+    adr = model.jnt_qposadr[model.body_jntadr[body]]
+    qpos[adr + 2] = 1.9
+    with pytest.raises(jaxplan.SceneError, match="nothing supports"):
+        plan(dataclasses.replace(scene, qpos_start=qpos), num_seeds=1)
+
+
+def test_malformed_scene_file_is_an_error(tmp_path):
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody><body name='x'><geom type='box'/></worldbody></mujoco>")
+    with pytest.raises(jaxplan.SceneError, match="could not be loaded"):
+        jaxplan.load_scene(bad)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"mode": "three-step"}, "one-step, two-step"),
+        ({"num_seeds": 0}, "num_seeds must be a positive integer"),
+        ({"config": planner.PlanConfig(pick_waypoint=10)}, "pick_waypoint must be in 1..9"),
+    ],
+)
+def test_bad_arguments_name_the_choices(scene, kwargs, match):
+    with pytest.raises(jaxplan.JaxplanError, match=match):
+        plan(scene, **kwargs)
+
+
+def test_mujoco_sees_a_collision_the_verifier_must_reject(scene):
+    """A straight line through the table is rejected by the verification."""
+    task = resolve_task(scene)
+    grasp = task.grasps[0]
+    q0 = scene.q_start
+    through = q0 + np.array([0.9, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0])
+    waypoints = np.linspace(q0, through, 11)
+    report = verify_trajectory(task, waypoints, 5, 10, grasp)
+    assert not report["ok"]
+    assert any("contact" in p for p in report["problems"])
