@@ -18,16 +18,22 @@ from .kinematics import (
     joint_values,
     sample_configurations,
 )
+from .planner import Plan, PlanConfig, plan, plan_many
+from .scenarios import random_scene
 from .scene import Scene, default_scene, load_scene
+from .sharding import batch_mesh
 
 __all__ = [
     "PLANNING_JOINTS",
     "ConfigurationError",
     "FrameNotFoundError",
     "JaxplanError",
+    "Plan",
+    "PlanConfig",
     "Robot",
     "Scene",
     "SceneError",
+    "batch_mesh",
     "default_scene",
     "default_scene_xml",
     "forward_kinematics",
@@ -39,6 +45,9 @@ __all__ = [
     "hsr_xml",
     "joint_values",
     "load_scene",
+    "plan",
+    "plan_many",
     "planner_limits",
+    "random_scene",
     "sample_configurations",
 ]

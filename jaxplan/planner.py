@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+from jax.sharding import Mesh
 
 from .collision import attach_object, point_obstacle_distance
 from .errors import ConfigurationError, SceneError, choose
@@ -27,6 +28,7 @@ from .kinematics import joint_values
 from .problem import PlanningProblem, build_problem, rotation_log
 from .scene import Scene
 from .seeds import ik_restarts, interpolate_seeds, wrap_near
+from .sharding import map_sharded
 from .solver import SolverConfig, Status, solve
 
 MODES = ("one-step", "two-step")
@@ -235,7 +237,7 @@ seed (T, 8) per problem, problems stacked along a leading axis (grasps and tasks
 not in structure, so seeds of several grasps and tasks share one call)."""
 
 
-def _ik(task: Task, problems, config: PlanConfig, key: str, target: str, rng):
+def _ik(task: Task, problems, config: PlanConfig, key: str, target: str, rng, mesh=None):
     """IK solutions per grasp, cheapest first: the converged ones (the best few if none
     converged), and how many converged. Every grasp's restarts are solved in one call."""
     robot = task.scene.robot
@@ -301,7 +303,7 @@ def _check_arguments(mode: str, num_seeds, config: PlanConfig) -> None:
         )
 
 
-def _prepare(scene: Scene, mode: str, num_seeds: int, key, config: PlanConfig) -> _Prepared:
+def _prepare(scene: Scene, mode: str, num_seeds: int, key, config: PlanConfig, mesh) -> _Prepared:
     start = time.perf_counter()
     seed_int = (
         int(jax.random.randint(key, (), 0, 2**31 - 1)) if isinstance(key, jax.Array) else int(key)
@@ -310,8 +312,8 @@ def _prepare(scene: Scene, mode: str, num_seeds: int, key, config: PlanConfig) -
     task = resolve_task(scene)
     q0 = scene.q_start
     problems = [_problems(task, g, config, q0, mode) for g in task.grasps]
-    picks, pick_ok = _ik(task, problems, config, "ik_pick", "pick", rng)
-    places, place_ok = _ik(task, problems, config, "ik_place", "place", rng)
+    picks, pick_ok = _ik(task, problems, config, "ik_pick", "pick", rng, mesh)
+    places, place_ok = _ik(task, problems, config, "ik_place", "place", rng, mesh)
     # seeds go to the grasps in proportion to how reachable both of their poses are
     weight = np.minimum(pick_ok, place_ok).astype(float) + 1e-3
     grasp_of_seed = rng.choice(len(task.grasps), size=num_seeds, p=weight / weight.sum())
@@ -328,7 +330,9 @@ def _prepare(scene: Scene, mode: str, num_seeds: int, key, config: PlanConfig) -
     return _Prepared(scene, task, mode, config, problems, grasp_of_seed, q_place, seeds, rng, start)
 
 
-def _solve_stacked(robot, batches: list, seeds: list[np.ndarray], solver: SolverConfig) -> list:
+def _solve_stacked(
+    robot, batches: list, seeds: list[np.ndarray], solver: SolverConfig, mesh
+) -> list:
     """One compiled call over the seeds of several tasks; results split back per task."""
     try:
         batch = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *batches)
@@ -337,7 +341,9 @@ def _solve_stacked(robot, batches: list, seeds: list[np.ndarray], solver: Solver
             "tasks planned together must have the same structure (obstacles, spheres, "
             f"waypoints); plan them separately: {err}"
         ) from err
-    result = solve_seeds(robot, batch, jnp.asarray(np.concatenate(seeds)), solver)
+    result = map_sharded(
+        solve_seeds, (robot,), (batch, jnp.asarray(np.concatenate(seeds))), mesh, (solver,)
+    )
     bounds = np.cumsum([0] + [len(s) for s in seeds])
     return [
         jax.tree_util.tree_map(lambda x, a=a, b=b: x[a:b], result)
@@ -351,20 +357,22 @@ def plan_many(
     num_seeds: int = 64,
     key: int | jax.Array = 0,
     config: PlanConfig | None = None,
+    mesh: Mesh | None = None,
 ) -> list[Plan]:
     """Plan several tasks (e.g. one scene with its object at different places) at once: the
     seeds of all tasks are optimised in one compiled call. The tasks must share their
     structure (the same robot, obstacle count and settings). Each ``Plan``'s planning time is
-    the time until the whole batch was done."""
+    the time until the whole batch was done. The seeds are sharded over ``mesh`` (default:
+    every local device; see ``jaxplan.sharding``)."""
     config = config or PlanConfig()
     _check_arguments(mode, num_seeds, config)
     if not scenes:
         raise ConfigurationError("plan_many needs at least one scene")
     robot = scenes[0].robot
-    preps = [_prepare(sc, mode, num_seeds, key, config) for sc in scenes]
+    preps = [_prepare(sc, mode, num_seeds, key, config, mesh) for sc in scenes]
     if mode == "one-step":
         batches = [_stack([p.problems[g]["one-step"] for g in p.grasp_of_seed]) for p in preps]
-        results = _solve_stacked(robot, batches, [p.seeds for p in preps], config.solver)
+        results = _solve_stacked(robot, batches, [p.seeds for p in preps], config.solver, mesh)
         outcomes = []
         for p, result in zip(preps, results, strict=True):
             q0 = p.scene.q_start
@@ -375,7 +383,7 @@ def plan_many(
     else:
         T2 = config.two_step_waypoints
         batches = [_stack([p.problems[g]["pick"] for g in p.grasp_of_seed]) for p in preps]
-        firsts = _solve_stacked(robot, batches, [p.seeds for p in preps], config.solver)
+        firsts = _solve_stacked(robot, batches, [p.seeds for p in preps], config.solver, mesh)
         batches2, seeds2 = [], []
         for p, first in zip(preps, firsts, strict=True):
             q_mid = np.asarray(first.waypoints[:, -1])
@@ -398,7 +406,7 @@ def plan_many(
                     ]
                 )
             )
-        seconds = _solve_stacked(robot, batches2, seeds2, config.solver)
+        seconds = _solve_stacked(robot, batches2, seeds2, config.solver, mesh)
         outcomes = []
         for p, first, second in zip(preps, firsts, seconds, strict=True):
             q0 = p.scene.q_start
@@ -431,9 +439,11 @@ def plan(
     num_seeds: int = 64,
     key: int | jax.Array = 0,
     config: PlanConfig | None = None,
+    mesh: Mesh | None = None,
 ) -> Plan:
-    """Plan a pick-and-place for ``num_seeds`` seeds and return every seed's result."""
-    return plan_many([scene], mode=mode, num_seeds=num_seeds, key=key, config=config)[0]
+    """Plan a pick-and-place for ``num_seeds`` seeds and return every seed's result (seeds
+    sharded over ``mesh``, default every local device)."""
+    return plan_many([scene], mode=mode, num_seeds=num_seeds, key=key, config=config, mesh=mesh)[0]
 
 
 def _finish(p: _Prepared, waypoints, fields, pick_wp: int, place_wp: int) -> Plan:
