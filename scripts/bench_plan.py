@@ -1,44 +1,65 @@
-"""Planning time and outcome of one-step and two-step planning on the default scene (CPU).
+"""Planning time and success of one-step and two-step planning, cold and warm, over seed counts
+and randomised tasks.
 
-For each mode and seed count: the first call in the process (cold: compilation included,
-optionally with JAX's persistent compilation cache) and a second call with a different random
-key (warm). Records planning time, how many seeds the solver reports converged, whether the best
-one passed MuJoCo's verification, and its cost and path length. JSON: ``results/bench_plan.json``.
+- Cold: a fresh process plans once (compilation included), without the persistent compilation
+  cache and then with it (a second fresh process reading the cache the first one wrote).
+- Warm: the same process plans again with other random keys; the median of ``--repeats`` calls.
+- Success rate: ``--tasks`` randomised tasks (``jaxplan.random_scene``: object pose on the
+  table, shelf position) planned with ``--task-seeds`` seeds each, ``--task-batch`` tasks per
+  compiled call (``plan_many``); a task succeeds if its best seed passes MuJoCo's verification.
 
-This is the first, small version of the issue's benchmark: no randomised tasks, no Drake
-comparison yet. Run from the repository root::
+Planning time is wall time from the scene to the verified plan (IK, seeds, the solve and the
+MuJoCo verification). Run from the repository root::
 
-    python scripts/bench_plan.py                 # 8 seeds, both modes, a few minutes
-    python scripts/bench_plan.py --seeds 8 16 --cache .jax_cache
+    python scripts/bench_plan.py --seeds 1 16 64 --tasks 100            # this CPU
+    python scripts/bench_plan.py --seeds 1 16 64 256 1024 --tasks 100 --task-seeds 64
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
 import jax
 
 import jaxplan
-from jaxplan.planner import MODES, plan
+from jaxplan.planner import MODES, plan, plan_many
 from jaxplan.results import run_metadata, write_json_atomic
+from jaxplan.scenarios import random_scene
 
 
-def parse_args() -> argparse.Namespace:
+def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[8], help="seed counts")
-    parser.add_argument("--modes", nargs="+", default=list(MODES))
-    parser.add_argument("--cache", default=None, help="persistent compilation cache folder")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 16, 64], help="seed counts")
+    parser.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
+    parser.add_argument("--repeats", type=int, default=3, help="warm calls per setting")
+    parser.add_argument(
+        "--cold-seeds",
+        type=int,
+        nargs="*",
+        default=None,
+        help="seed counts that get fresh-process (cold) runs (default: all; none: skip)",
+    )
+    parser.add_argument("--tasks", type=int, default=0, help="randomised tasks (0: none)")
+    parser.add_argument("--task-seeds", type=int, default=16, help="seeds per randomised task")
+    parser.add_argument("--task-batch", type=int, default=10, help="tasks per compiled call")
     parser.add_argument("--out", type=Path, default=Path("results/bench_plan.json"))
-    return parser.parse_args()
+    parser.add_argument("--child", nargs=2, metavar=("MODE", "SEEDS"), help=argparse.SUPPRESS)
+    parser.add_argument("--cache", default=None, help=argparse.SUPPRESS)
+    return parser.parse_args(argv)
 
 
 def outcome(result, wall_s: float) -> dict:
     names = result.status_names()
     return {
         "wall_s": wall_s,
-        "planning_time_s": result.planning_time_s,
         "converged_seeds": names.count("converged"),
         "num_seeds": len(names),
         "verified_success": result.success,
@@ -47,33 +68,103 @@ def outcome(result, wall_s: float) -> dict:
     }
 
 
-def main() -> None:
-    args = parse_args()
+def child(args) -> None:
+    """One cold plan in this fresh process; prints one JSON line."""
     if args.cache:
         jax.config.update("jax_compilation_cache_dir", args.cache)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+    mode, seeds = args.child[0], int(args.child[1])
     scene = jaxplan.default_scene()
-    rows = []
+    start = time.perf_counter()
+    result = plan(scene, mode=mode, num_seeds=seeds, key=0)
+    print(json.dumps(outcome(result, time.perf_counter() - start)))
+
+
+def cold_run(mode: str, seeds: int, cache: str | None) -> dict:
+    cmd = [sys.executable, __file__, "--child", mode, str(seeds)]
+    if cache:
+        cmd += ["--cache", cache]
+    start = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    record = json.loads(proc.stdout.strip().splitlines()[-1])
+    record["process_wall_s"] = time.perf_counter() - start  # interpreter start and imports too
+    return record
+
+
+def task_success(mode: str, tasks: int, seeds: int, batch: int) -> dict:
+    base = jaxplan.default_scene()
+    scenes = [random_scene(i, base) for i in range(tasks)]
+    outcomes, times = [], []
+    for first in range(0, tasks, batch):
+        chunk = scenes[first : first + batch]
+        start = time.perf_counter()
+        plans = plan_many(chunk, mode=mode, num_seeds=seeds, key=first)
+        times.append((time.perf_counter() - start) / len(chunk))
+        outcomes += [p.success for p in plans]
+        print(f"  {mode} tasks {first}-{first + len(chunk) - 1}: {sum(outcomes)}/{len(outcomes)}")
+    return {
+        "mode": mode,
+        "tasks": tasks,
+        "seeds_per_task": seeds,
+        "tasks_per_call": batch,
+        "success_rate": sum(outcomes) / len(outcomes),
+        "successes": [int(s) for s in outcomes],
+        "time_per_task_s": {"median": statistics.median(times), "per_call": times},
+        "note": "the first call compiles; later calls of the same batch size do not",
+    }
+
+
+def main() -> None:
+    args = parse_args()
+    if args.child:
+        child(args)
+        return
+    scene = jaxplan.default_scene()
+    rows, tasks = [], []
+
+    def save() -> None:  # after every setting: an interrupted run keeps what it measured
+        payload = {
+            "meta": run_metadata(),
+            "settings": {
+                "scene": Path(scene.path).name,
+                "matmul_precision": os.environ.get("JAX_DEFAULT_MATMUL_PRECISION", "default"),
+                "plan_config": repr(jaxplan.PlanConfig()),
+            },
+            "results": rows,
+            "randomised_tasks": tasks,
+        }
+        write_json_atomic(args.out, payload)
+
     for mode in args.modes:
         for seeds in args.seeds:
             row = {"mode": mode, "num_seeds": seeds}
-            for label, key in (("cold", 0), ("warm", 1)):
+            if args.cold_seeds is None or seeds in args.cold_seeds:
+                row["cold_no_cache"] = cold_run(mode, seeds, None)
+                with tempfile.TemporaryDirectory() as cache:
+                    cold_run(mode, seeds, cache)  # fills the cache
+                    row["cold_with_cache"] = cold_run(mode, seeds, cache)
+            plan(scene, mode=mode, num_seeds=seeds, key=100)  # compile in this process
+            warm = []
+            for k in range(args.repeats):
                 start = time.perf_counter()
-                result = plan(scene, mode=mode, num_seeds=seeds, key=key)
-                row[label] = outcome(result, time.perf_counter() - start)
+                result = plan(scene, mode=mode, num_seeds=seeds, key=1 + k)
+                warm.append(outcome(result, time.perf_counter() - start))
+            row["warm"] = warm
+            row["warm_median_s"] = statistics.median(w["wall_s"] for w in warm)
+            row["warm_success"] = sum(w["verified_success"] for w in warm) / len(warm)
             rows.append(row)
-            cold, warm = row["cold"], row["warm"]
+            cold = row.get("cold_no_cache", {}).get("wall_s", float("nan"))
+            cached = row.get("cold_with_cache", {}).get("wall_s", float("nan"))
             print(
-                f"{mode:9s} {seeds:5d} seeds: cold {cold['wall_s']:7.1f} s, warm "
-                f"{warm['wall_s']:7.1f} s, converged {warm['converged_seeds']}/{seeds}, "
-                f"verified {warm['verified_success']}"
+                f"{mode:9s} {seeds:5d} seeds: cold {cold:7.1f} s (cached {cached:6.1f} s), "
+                f"warm median {row['warm_median_s']:6.2f} s, verified {row['warm_success']:.2f}",
+                flush=True,
             )
-    payload = {
-        "meta": run_metadata(),
-        "settings": {"scene": str(scene.path), "persistent_cache": args.cache},
-        "results": rows,
-    }
-    write_json_atomic(args.out, payload)
+            save()
+    for mode in args.modes if args.tasks > 0 else ():
+        tasks.append(task_success(mode, args.tasks, args.task_seeds, args.task_batch))
+        save()
+    save()
     print(f"-> {args.out}")
 
 
