@@ -138,6 +138,29 @@ class Task:
     object_spheres: object
     pick_support: str
     place_support: str
+    truth: Task | None = None
+    """The scene's true task when this one was perceived: verification runs on the real
+    geometry and names of ``truth`` (the poses aimed at stay the perceived ones)."""
+
+
+def perceived_task(scene: Scene, seed: int = 0) -> Task:
+    """The task as the robot's head camera sees it (``jaxplan.perception``): obstacles, grasps
+    and supports from a noisy depth point cloud (noise from ``seed``), nothing from the scene
+    file's poses. The pick object is recognised by its size (the scene file's box
+    dimensions: which object to fetch is the user's instruction, not a pose)."""
+    from .perception import matching_scene_object, perceive
+    from .perception import perceived_task as from_perception
+
+    seen = from_perception(perceive(scene, seed, pick_rule=matching_scene_object(scene)))
+    return Task(
+        scene=scene,
+        obstacles=seen.obstacles,
+        grasps=seen.grasps,
+        object_spheres=seen.object_spheres,
+        pick_support=seen.pick_support,
+        place_support=seen.place_support,
+        truth=resolve_task(scene),
+    )
 
 
 def _support_below(obstacles, point: np.ndarray, exclude: str) -> str:
@@ -303,13 +326,15 @@ def _check_arguments(mode: str, num_seeds, config: PlanConfig) -> None:
         )
 
 
-def _prepare(scene: Scene, mode: str, num_seeds: int, key, config: PlanConfig, mesh) -> _Prepared:
+def _prepare(
+    scene: Scene, mode: str, num_seeds: int, key, config: PlanConfig, mesh, task: Task | None
+) -> _Prepared:
     start = time.perf_counter()
     seed_int = (
         int(jax.random.randint(key, (), 0, 2**31 - 1)) if isinstance(key, jax.Array) else int(key)
     )
     rng = np.random.default_rng(seed_int)
-    task = resolve_task(scene)
+    task = resolve_task(scene) if task is None else task
     q0 = scene.q_start
     problems = [_problems(task, g, config, q0, mode) for g in task.grasps]
     picks, pick_ok = _ik(task, problems, config, "ik_pick", "pick", rng, mesh)
@@ -358,18 +383,26 @@ def plan_many(
     key: int | jax.Array = 0,
     config: PlanConfig | None = None,
     mesh: Mesh | None = None,
+    tasks: list[Task | None] | None = None,
 ) -> list[Plan]:
     """Plan several tasks (e.g. one scene with its object at different places) at once: the
     seeds of all tasks are optimised in one compiled call. The tasks must share their
     structure (the same robot, obstacle count and settings). Each ``Plan``'s planning time is
     the time until the whole batch was done. The seeds are sharded over ``mesh`` (default:
-    every local device; see ``jaxplan.sharding``)."""
+    every local device; see ``jaxplan.sharding``). ``tasks`` (one per scene, None for the
+    scene's own) plans for a task modelled otherwise, e.g. ``perceived_task``."""
     config = config or PlanConfig()
     _check_arguments(mode, num_seeds, config)
     if not scenes:
         raise ConfigurationError("plan_many needs at least one scene")
     robot = scenes[0].robot
-    preps = [_prepare(sc, mode, num_seeds, key, config, mesh) for sc in scenes]
+    tasks = [None] * len(scenes) if tasks is None else list(tasks)
+    if len(tasks) != len(scenes):
+        raise ConfigurationError(f"{len(tasks)} tasks given for {len(scenes)} scenes")
+    preps = [
+        _prepare(sc, mode, num_seeds, key, config, mesh, task)
+        for sc, task in zip(scenes, tasks, strict=True)
+    ]
     if mode == "one-step":
         batches = [_stack([p.problems[g]["one-step"] for g in p.grasp_of_seed]) for p in preps]
         results = _solve_stacked(robot, batches, [p.seeds for p in preps], config.solver, mesh)
@@ -457,9 +490,10 @@ def _finish(p: _Prepared, waypoints, fields, pick_wp: int, place_wp: int) -> Pla
         for s in np.argsort(np.where(status == Status.CONVERGED, cost, np.inf))
         if status[s] == Status.CONVERGED
     ]
+    real = p.task.truth or p.task
     for s in order[: p.config.verify_candidates]:
         report = verify_trajectory(
-            p.task, waypoints[s], pick_wp, place_wp, p.task.grasps[p.grasp_of_seed[s]]
+            real, waypoints[s], pick_wp, place_wp, p.task.grasps[p.grasp_of_seed[s]]
         )
         verified[s] = report
         if report["ok"]:

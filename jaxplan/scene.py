@@ -26,6 +26,8 @@ from .kinematics import Robot
 from .spheres import body_primitives, fit_spheres
 
 START_KEY = "start"
+_OBJECT_SPHERES: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+"""Sphere fits of objects by shape (fitting is deterministic)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,10 +90,19 @@ class Scene:
         prims = body_primitives(self.model, body)
         if not prims:
             raise SceneError(f"body {name!r} has no collision geometry")
-        fit = fit_spheres(
-            prims, max_protrusion=max_protrusion, sample_spacing=0.005, grid_spacing=0.005
+        key = (
+            float(max_protrusion),
+            tuple(
+                np.concatenate([p.half, [p.radius], p.pos, p.rot.ravel()]).tobytes() for p in prims
+            ),
         )
-        return SphereSet(center=jnp.asarray(fit.centers), radius=jnp.asarray(fit.radii))
+        if key not in _OBJECT_SPHERES:  # fitting takes ~0.5 s; the same shape gives the same fit
+            fit = fit_spheres(
+                prims, max_protrusion=max_protrusion, sample_spacing=0.005, grid_spacing=0.005
+            )
+            _OBJECT_SPHERES[key] = (fit.centers, fit.radii)
+        centers, radii = _OBJECT_SPHERES[key]
+        return SphereSet(center=jnp.asarray(centers), radius=jnp.asarray(radii))
 
     def object_names(self) -> tuple[str, ...]:
         """Bodies that carry a free joint (the movable objects)."""

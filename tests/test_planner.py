@@ -136,3 +136,17 @@ def test_mujoco_sees_a_collision_the_verifier_must_reject(scene):
     report = verify_trajectory(task, waypoints, 5, 10, grasp)
     assert not report["ok"]
     assert any("contact" in p for p in report["problems"])
+
+
+def test_planning_on_the_perceived_scene_succeeds_on_the_real_one(scene):
+    """Plan on what the head camera sees (noisy depth, segmentation, box fits); the returned
+    plan is verified on the real geometry of the scene file."""
+    from jaxplan.planner import perceived_task
+
+    task = perceived_task(scene, seed=0)
+    assert task.truth is not None and task.pick_support != task.truth.pick_support
+    result = plan(scene, num_seeds=SEEDS, task=task)
+    assert result.success, {s: r["problems"] for s, r in result.verified.items()}
+    # the pick pose aimed at is the perceived one: within a centimetre of the true grasp
+    true_pick = task.truth.grasps[0].pick_pos
+    assert np.linalg.norm(result.grasps[result.grasp[result.best]].pick_pos - true_pick) < 0.01
