@@ -473,10 +473,14 @@ def plan(
     key: int | jax.Array = 0,
     config: PlanConfig | None = None,
     mesh: Mesh | None = None,
+    task: Task | None = None,
 ) -> Plan:
     """Plan a pick-and-place for ``num_seeds`` seeds and return every seed's result (seeds
-    sharded over ``mesh``, default every local device)."""
-    return plan_many([scene], mode=mode, num_seeds=num_seeds, key=key, config=config, mesh=mesh)[0]
+    sharded over ``mesh``, default every local device). ``task`` replaces the scene's own
+    task (e.g. ``perceived_task(scene)``: plan on what the robot sees, verify on the truth)."""
+    return plan_many(
+        [scene], mode=mode, num_seeds=num_seeds, key=key, config=config, mesh=mesh, tasks=[task]
+    )[0]
 
 
 def _finish(p: _Prepared, waypoints, fields, pick_wp: int, place_wp: int) -> Plan:
