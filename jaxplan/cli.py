@@ -128,15 +128,39 @@ def plan_record(result, scene) -> dict:
     }
 
 
+DEVICES = ("cpu", "gpu")
+
+
+def _select_device(device: str | None) -> None:
+    """Make JAX use ``device`` (before any computation); a clear error if there is none."""
+    if device is None:
+        return
+    import jax
+
+    if device not in DEVICES:
+        raise ConfigurationError(f"unknown device {device!r}; valid: {', '.join(DEVICES)}")
+    platform = "cuda" if device == "gpu" else "cpu"
+    try:
+        jax.config.update("jax_platforms", platform)
+        jax.devices()
+    except RuntimeError as err:
+        raise ConfigurationError(
+            f"--device {device}: JAX finds no {device.upper()} ({err}); install jaxplan[cuda] "
+            "on a machine with an NVIDIA GPU, or use --device cpu"
+        ) from err
+
+
 def _plan(args: argparse.Namespace) -> int:
-    from .planner import plan
+    from .planner import perceived_task, plan
     from .results import write_json_atomic
     from .scene import load_scene
 
     if args.seeds < 1:
         raise ConfigurationError(f"--seeds must be at least 1; got {args.seeds}")
+    _select_device(args.device)
     scene = load_scene(args.scene)
-    result = plan(scene, mode=args.mode, num_seeds=args.seeds, key=args.seed)
+    task = perceived_task(scene, seed=args.seed) if args.perceive else None
+    result = plan(scene, mode=args.mode, num_seeds=args.seeds, key=args.seed, task=task)
     record = plan_record(result, scene)
     path = write_json_atomic(Path(args.out) / "plan.json", record)
     counts = ", ".join(f"{n} {k}" for k, n in record["seed_status_counts"].items())
@@ -150,6 +174,131 @@ def _plan(args: argparse.Namespace) -> int:
         )
     print(f"  planning time {result.planning_time_s:.2f} s -> {path}")
     return 0 if result.best is not None else 1
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    from .experiments import run_paper_experiment, stderr_progress
+
+    if args.trials < 1:
+        raise ConfigurationError(f"--trials must be at least 1; got {args.trials}")
+    if args.seeds < 1:
+        raise ConfigurationError(f"--seeds must be at least 1; got {args.seeds}")
+    _select_device(args.device)
+    summary = run_paper_experiment(
+        args.out or args.name,
+        trials=args.trials,
+        num_seeds=args.seeds,
+        perceive=not args.no_perception,
+        perception_seed=args.seed,
+        first_key=args.seed,
+        progress=stderr_progress,
+    )
+    rows = []
+    for mode, stats in summary["modes_summary"].items():
+        row = {"mode": mode}
+        for name, value in stats.items():
+            if isinstance(value, dict) and "mean" in value:
+                mean, std = value["mean"], value.get("std")
+                row[name] = "-" if mean is None else f"{mean:.3g} +- {std or 0:.2g}"
+            elif isinstance(value, int | float | str):
+                row[name] = value
+        paper = summary["paper"].get(mode, {}).get("execution_time_s")
+        row["paper_execution_time_s"] = paper if paper is not None else "-"
+        rows.append(row)
+    print(_table(rows))
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from .experiments import run_sweep, stderr_progress
+
+    if args.tasks < 1:
+        raise ConfigurationError(f"--tasks must be at least 1; got {args.tasks}")
+    if args.seeds < 1:
+        raise ConfigurationError(f"--seeds must be at least 1; got {args.seeds}")
+    _select_device(args.device)
+    summary = run_sweep(
+        args.out or f"sweep_{args.axis}",
+        args.axis,
+        args.values,
+        args.tasks,
+        mode=args.mode,
+        num_seeds=args.seeds,
+        key=args.seed,
+        progress=stderr_progress,
+    )
+    print(_table(summary.get("rows", [])))
+    if "recommended" in summary:
+        print(f"recommended {args.axis}: {summary['recommended']}")
+    return 0
+
+
+def _render(args: argparse.Namespace) -> int:
+    from .render import render_plan
+
+    plan_json = Path(args.plan)
+    out = Path(args.out) if args.out else plan_json.with_suffix(".gif")
+    result = render_plan(plan_json, out, fps=args.fps, width=args.width, height=args.height)
+    print(f"{result.frames} frames ({result.duration_s:.1f} s) -> {result.animation}")
+    if result.strip is not None:
+        print(f"strip -> {result.strip}")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    import time
+
+    from .planner import plan
+    from .results import run_metadata, write_json_atomic
+    from .scene import load_scene
+
+    if not args.seeds or min(args.seeds) < 1:
+        raise ConfigurationError(f"--seeds must be positive integers; got {args.seeds}")
+    _select_device(args.device)
+    scene = load_scene(args.scene)
+    rows = []
+    for seeds in args.seeds:
+        start = time.perf_counter()
+        plan(scene, mode=args.mode, num_seeds=seeds, key=0)  # compiles
+        cold = time.perf_counter() - start
+        times, successes = [], 0
+        for k in range(args.repeats):
+            result = plan(scene, mode=args.mode, num_seeds=seeds, key=1 + k)
+            times.append(result.planning_time_s)
+            successes += result.success
+        rows.append(
+            {
+                "num_seeds": seeds,
+                "first_call_s": round(cold, 3),
+                "warm_median_s": round(float(np.median(times)), 3),
+                "success": f"{successes}/{args.repeats}",
+            }
+        )
+        print(f"  {seeds} seeds: warm median {rows[-1]['warm_median_s']} s", file=sys.stderr)
+    path = write_json_atomic(
+        Path(args.out) / "bench.json", {"meta": run_metadata(), "mode": args.mode, "rows": rows}
+    )
+    print(_table(rows))
+    print(f"-> {path}")
+    return 0
+
+
+def _table(rows: list[dict]) -> str:
+    """A plain text table of dict rows (the keys of the first row are the columns)."""
+    if not rows:
+        return "(no rows)"
+    columns = list(rows[0])
+
+    def cell(v):
+        return f"{v:.3g}" if isinstance(v, float) else str(v)
+
+    widths = [max(len(c), *(len(cell(r.get(c, ""))) for r in rows)) for c in columns]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(columns, widths, strict=True))]
+    for r in rows:
+        lines.append(
+            "  ".join(cell(r.get(c, "")).ljust(w) for c, w in zip(columns, widths, strict=True))
+        )
+    return "\n".join(lines)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -205,8 +354,97 @@ def build_parser() -> argparse.ArgumentParser:
     planp.add_argument(
         "--out", default="results/plan", metavar="DIR", help="output folder (default results/plan)"
     )
+    planp.add_argument(
+        "--perceive",
+        action="store_true",
+        help="model the scene from the head camera's simulated depth images (RANSAC planes, "
+        "clusters, box fits) and plan on that; verification stays on the real scene",
+    )
+    _device_option(planp)
     planp.set_defaults(func=_plan)
+
+    from .experiments import AXES
+
+    exp = sub.add_parser(
+        "experiment",
+        help="the paper's experiment: one-step against two-step, N trials each",
+        description="The paper's protocol: model the scene once (perception), then plan and "
+        "execute one-step and two-step N times each; report planning time, path length and "
+        "execution time (mean, std) beside the paper's numbers, and redraw its Figure 2. "
+        "Resumes an interrupted run.",
+    )
+    exp.add_argument("name", choices=["paper"], help="which experiment (only: paper)")
+    exp.add_argument("--trials", type=int, default=15, help="trials per mode (default 15)")
+    exp.add_argument("--seeds", type=int, default=16, help="seeds per plan (default 16)")
+    exp.add_argument("--seed", type=int, default=0, help="first trial key and perception noise")
+    exp.add_argument(
+        "--no-perception", action="store_true", help="plan on the scene file's true poses"
+    )
+    exp.add_argument(
+        "--out", default=None, metavar="DIR", help="results folder (default results/paper)"
+    )
+    _device_option(exp)
+    exp.set_defaults(func=_experiment)
+
+    sweep = sub.add_parser(
+        "sweep",
+        help="success, execution and planning time against one setting",
+        description="Plan randomised tasks for each value of one setting and report success "
+        "rate, best execution time and planning time (JSON, CSV, PNG under results/NAME). "
+        "Resumes an interrupted run.",
+    )
+    sweep.add_argument("axis", choices=AXES, help="the setting to vary")
+    sweep.add_argument(
+        "values",
+        nargs="+",
+        help="its values (seeds: 1-4096; solver: gauss-newton lbfgs; "
+        "waypoints: T >= 2; interp: >= 0)",
+    )
+    sweep.add_argument("--tasks", type=int, default=8, help="randomised tasks (default 8)")
+    sweep.add_argument("--seeds", type=int, default=16, help="seeds when not swept (default 16)")
+    sweep.add_argument("--mode", default="one-step", choices=MODES, help="planning mode")
+    sweep.add_argument("--seed", type=int, default=0, help="planner key")
+    sweep.add_argument("--out", default=None, metavar="DIR", help="results folder")
+    _device_option(sweep)
+    sweep.set_defaults(func=_sweep)
+
+    bench = sub.add_parser(
+        "bench",
+        help="time planning on a scene for several seed counts",
+        description="Plan the scene once per seed count to compile, then --repeats times warm; "
+        "print the median planning time and write DIR/bench.json. The full benchmarks are "
+        "the scripts/bench_*.py of the repository.",
+    )
+    bench.add_argument("--scene", default=None, metavar="PATH", help="scene MJCF file")
+    bench.add_argument("--seeds", type=int, nargs="+", default=[16], help="seed counts")
+    bench.add_argument("--mode", default="one-step", choices=MODES, help="planning mode")
+    bench.add_argument("--repeats", type=int, default=3, help="warm calls per seed count")
+    bench.add_argument("--out", default="results/bench", metavar="DIR", help="output folder")
+    _device_option(bench)
+    bench.set_defaults(func=_bench)
+
+    render = sub.add_parser(
+        "render",
+        help="render a plan.json's execution to a GIF and a PNG strip",
+        description="Replay a plan (its simulated execution if recorded, else its timed "
+        "trajectory) with MuJoCo's offscreen renderer, the planned palm path drawn in.",
+    )
+    render.add_argument("plan", metavar="PLAN_JSON", help="a plan.json written by jaxplan plan")
+    render.add_argument("--out", default=None, help="GIF or MP4 path (default: beside plan.json)")
+    render.add_argument("--fps", type=float, default=10.0, help="frames per second (default 10)")
+    render.add_argument("--width", type=int, default=480, help="frame width in pixels")
+    render.add_argument("--height", type=int, default=360, help="frame height in pixels")
+    render.set_defaults(func=_render)
     return parser
+
+
+def _device_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--device",
+        choices=DEVICES,
+        default=None,
+        help="run JAX on the CPU or the GPU (default: JAX's choice, a GPU if there is one)",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -216,6 +454,9 @@ def main(argv: list[str] | None = None) -> int:
     except JaxplanError as err:
         print(f"jaxplan: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("jaxplan: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
