@@ -34,7 +34,6 @@ execution time of the best seed once rollouts are part of the plan).
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import dataclasses
 import hashlib
@@ -45,9 +44,8 @@ import math
 import os
 import re
 import sys
-import tempfile
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +53,7 @@ import numpy as np
 
 from .errors import ConfigurationError, choose
 from .planner import MODES, PlanConfig
-from .results import run_metadata, write_json_atomic
+from .results import atomic_output, run_metadata, write_json_atomic
 from .solver import Status
 
 AXES = ("seeds", "solver", "waypoints", "interp")
@@ -112,23 +110,6 @@ def results_dir(name_or_dir: str | os.PathLike, root: str | os.PathLike = RESULT
     ):
         return Path(name_or_dir)
     return Path(root) / name_or_dir
-
-
-@contextlib.contextmanager
-def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
-    """A temporary path beside ``path`` to write to; renamed onto ``path`` when the block ends
-    without an error, removed otherwise (a reader never sees a half-written file). Writers that
-    infer the format from the name must be told it (the temporary name ends in ``.tmp``)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:

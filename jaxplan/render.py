@@ -49,9 +49,8 @@ import mujoco
 import numpy as np
 
 from .errors import ConfigurationError, JaxplanError
-from .experiments import atomic_output
 from .kinematics import frame_pose, joint_values
-from .results import run_metadata
+from .results import atomic_output, run_metadata
 from .scene import Scene, load_scene
 from .timing import CONTROL_RATE_HZ, PALM_FRAME, sample_trajectory, time_parameterize
 
