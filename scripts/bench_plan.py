@@ -9,7 +9,8 @@ and randomised tasks.
   compiled call (``plan_many``); a task succeeds if its best seed passes MuJoCo's verification.
 
 Planning time is wall time from the scene to the verified plan (IK, seeds, the solve and the
-MuJoCo verification). Run from the repository root::
+MuJoCo verification); simulated execution is off here (``PlanConfig(simulate=False)``: it is
+measured by ``scripts/bench_rollout.py``). Run from the repository root::
 
     python scripts/bench_plan.py --seeds 1 16 64 --tasks 100            # this CPU
     python scripts/bench_plan.py --seeds 1 16 64 256 1024 --tasks 100 --task-seeds 64
@@ -30,7 +31,21 @@ from pathlib import Path
 import jax
 
 import jaxplan
-from jaxplan.planner import MODES, plan, plan_many
+from jaxplan.planner import MODES, PlanConfig
+from jaxplan.planner import plan as _plan
+from jaxplan.planner import plan_many as _plan_many
+
+CONFIG = PlanConfig(simulate=False)
+
+
+def plan(*args, **kwargs):
+    return _plan(*args, config=CONFIG, **kwargs)
+
+
+def plan_many(*args, **kwargs):
+    return _plan_many(*args, config=CONFIG, **kwargs)
+
+
 from jaxplan.results import run_metadata, write_json_atomic
 from jaxplan.scenarios import random_scene
 
@@ -128,7 +143,7 @@ def main() -> None:
             "settings": {
                 "scene": Path(scene.path).name,
                 "matmul_precision": os.environ.get("JAX_DEFAULT_MATMUL_PRECISION", "default"),
-                "plan_config": repr(jaxplan.PlanConfig()),
+                "plan_config": repr(CONFIG),
             },
             "results": rows,
             "randomised_tasks": tasks,
