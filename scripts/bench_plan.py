@@ -34,6 +34,8 @@ import jaxplan
 from jaxplan.planner import MODES, PlanConfig
 from jaxplan.planner import plan as _plan
 from jaxplan.planner import plan_many as _plan_many
+from jaxplan.results import run_metadata, write_json_atomic
+from jaxplan.scenarios import random_scene
 
 CONFIG = PlanConfig(simulate=False)
 
@@ -44,10 +46,6 @@ def plan(*args, **kwargs):
 
 def plan_many(*args, **kwargs):
     return _plan_many(*args, config=CONFIG, **kwargs)
-
-
-from jaxplan.results import run_metadata, write_json_atomic
-from jaxplan.scenarios import random_scene
 
 
 def parse_args(argv=None) -> argparse.Namespace:
