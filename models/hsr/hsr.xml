@@ -10,7 +10,9 @@
 -->
 <mujoco model="hsrb">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast"/>
+  <!-- elliptic friction cones with impratio 10: a held object does not creep through the pads'
+       grip (pyramidal cones let it slide ~1 cm during a carry); see jaxplan/rollout.py -->
+  <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
 
   <default>
     <default class="hsr">
@@ -152,8 +154,10 @@
 
   <equality>
     <joint name="torso_coupling" joint1="torso_lift_joint" joint2="arm_lift_joint" polycoef="0 0.5 0 0 0"/>
-    <joint name="hand_l_coupling" joint1="hand_l_finger_joint" joint2="hand_motor_joint" polycoef="0 0.053629 0 0 0"/>
-    <joint name="hand_r_coupling" joint1="hand_r_finger_joint" joint2="hand_motor_joint" polycoef="0 0.053629 0 0 0"/>
+    <!-- stiff finger couplings (solref 0.005): the squeeze reaches the pads without the fingers
+         yielding sideways while the object is carried -->
+    <joint name="hand_l_coupling" joint1="hand_l_finger_joint" joint2="hand_motor_joint" polycoef="0 0.053629 0 0 0" solref="0.005 1"/>
+    <joint name="hand_r_coupling" joint1="hand_r_finger_joint" joint2="hand_motor_joint" polycoef="0 0.053629 0 0 0" solref="0.005 1"/>
   </equality>
 
   <actuator>

@@ -1,0 +1,279 @@
+"""Timed execution plans: what the robot's controller is told to do, tick by tick, for a planned
+pick-and-place (the input of ``jaxplan.rollout.simulate``).
+
+An execution is the reference trajectory of the 8 planning joints sampled at the controller's
+100 Hz and the gripper command at the same ticks:
+
+- **one-step**: one trajectory through all waypoints, timed by ``jaxplan.timing`` with the palm
+  speed at the pick waypoint bounded by ``grasp_speed`` (grasping on the move). The gripper is
+  commanded closed at the first tick at or after the reference passes the pick waypoint and the
+  robot carries on.
+- **two-step**: two rest-to-rest trajectories, start -> pick and pick -> place (the two plans),
+  each timed on its own; between them the robot stands still at the pick for ``dwell_s`` while the
+  gripper closes, then runs the second plan.
+
+In both modes the gripper is commanded open at the first tick at or after the robot arrives at the
+place waypoint (at rest), the robot holds still while it opens (``open_s``), and the execution is
+complete then (``end_tick``): the object is released and the robot has finished. The horizon goes
+on for ``settle_s`` more, holding still, so that the simulator can check that the object is at
+rest. Every candidate of a batch shares the horizon (the longest candidate's); shorter ones hold
+still longer.
+
+The gripper rule follows the paper's "close when the palm is at the grasp pose" as an open-loop
+timeline: the closing instant is where the *planned* palm passes the grasp pose; the simulator
+checks that the *simulated* palm is within a tolerance of the grasp pose at that instant (so the
+same rule holds in every backend, without a closed-loop watcher inside the rollout).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+from ._pytree import static_field as _static
+from .errors import ConfigurationError, choose
+from .kinematics import Robot, frame_pose
+from .timing import CONTROL_RATE_HZ, PALM_FRAME, TimingLimits, evaluate_trajectory
+from .timing import time_parameterize as _time_parameterize
+
+MODES = ("one-step", "two-step")
+GRIPPER_OPEN = 1.24
+"""``hand_motor_joint`` command of the open gripper [rad] (the start keyframe's; 0.137 m pads)."""
+GRIPPER_CLOSED = -0.798
+"""``hand_motor_joint`` command to grasp [rad]: the joint's lower limit, so the pads squeeze the
+object with the actuator's force limit (``forcerange`` 2.5 N m, about 23 N per pad) whatever its
+width, as the HSR's grasp-with-effort command does."""
+CLOSE_TIME_S = 0.5
+"""Time the gripper needs to close on an object from open and build up its grip [s] (the
+two-step dwell at the pick). Measured in MuJoCo: the pads reach a 0.08 m object about 0.3 s after
+the command and the grip force saturates within 0.1 s more."""
+OPEN_TIME_S = 0.4
+"""Time the gripper needs to open off a held object [s]: the robot holds still at the place."""
+SETTLE_TIME_S = 0.6
+"""Extra simulated time after the place is complete, to check that the object is at rest [s]."""
+GRASP_SPEED = 0.005
+"""Default one-step bound on the palm speed at the pick [m/s]. The gripper needs about 0.3 s to
+close, and the timing bounds the speed at the pick waypoint only, so the palm keeps accelerating
+while the pads close: on the default scene 0.005 m/s holds the object, 0.02 m/s already lets it
+slip enough to tilt it at the place, and the unbounded grasp (about 0.1 m/s) pushes it."""
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Execution:
+    """A batch of timed pick-and-place executions at the control rate. Build with
+    ``build_executions``; index a sub-batch with ``execution[i]``."""
+
+    rate: float = _static()
+    """Control rate [Hz]: tick k is at time ``k / rate``."""
+    mode: str = _static()
+    """``one-step`` or ``two-step``."""
+    q_ref: Float[Array, "B N 8"]
+    """Reference positions of the planning joints at each tick [m or rad]."""
+    qd_ref: Float[Array, "B N 8"]
+    """Reference velocities at each tick [m/s or rad/s] (the controllers' feed-forward)."""
+    gripper: Float[Array, "B N"]
+    """``hand_motor_joint`` command at each tick [rad]."""
+    close_tick: Int[Array, " B"]
+    """First tick with the gripper commanded closed (the planned palm is at the grasp pose)."""
+    release_tick: Int[Array, " B"]
+    """First tick with the gripper commanded open again (the robot is at the place, at rest)."""
+    end_tick: Int[Array, " B"]
+    """Tick at which the place is complete (object released, robot done)."""
+    pick_support_until: Float[Array, " B"]
+    """Time until which the object may touch its pick support (the reference reaches the
+    waypoint after the pick) [s]."""
+    place_support_from: Float[Array, " B"]
+    """Time from which the object may touch the place support (the reference leaves the waypoint
+    before the place) [s]."""
+    palm_pick_pos: Float[Array, "B 3"]
+    """Grasp pose of the palm, position in the world [m]."""
+    palm_pick_rot: Float[Array, "B 3 3"]
+    """Grasp pose of the palm, rotation in the world."""
+    motion_time: Float[Array, " B"]
+    """Duration of the planned motion, dwell included, gripper opening not [s]."""
+    ok: Bool[Array, " B"]
+    """Whether the timing succeeded (finite durations)."""
+
+    @property
+    def num_candidates(self) -> int:
+        return self.q_ref.shape[0]
+
+    @property
+    def num_ticks(self) -> int:
+        return self.q_ref.shape[1]
+
+    @property
+    def execution_time(self) -> np.ndarray:
+        """(B,) time at which each place is complete [s]."""
+        return np.asarray(self.end_tick) / self.rate
+
+    def head(self, num_ticks: int) -> Execution:
+        """The first ``num_ticks`` ticks only (a shorter horizon, e.g. to measure throughput);
+        the events after it (release, end) keep their ticks."""
+        if not 1 <= num_ticks <= self.num_ticks:
+            raise ConfigurationError(f"num_ticks must be in 1..{self.num_ticks}; got {num_ticks}")
+        return dataclasses.replace(
+            self,
+            q_ref=self.q_ref[:, :num_ticks],
+            qd_ref=self.qd_ref[:, :num_ticks],
+            gripper=self.gripper[:, :num_ticks],
+        )
+
+    def __getitem__(self, index) -> Execution:
+        index = np.atleast_1d(np.arange(self.num_candidates)[index])
+        return jax.tree_util.tree_map(lambda x: x[index], self)
+
+
+def _knot_times(timed, points_per_segment: int) -> np.ndarray:
+    """(B, K + 1) time at which each candidate's reference passes each waypoint."""
+    return np.asarray(timed.t)[:, ::points_per_segment]
+
+
+def build_executions(
+    robot: Robot,
+    waypoints: Float[Array, "B K+1 8"],
+    *,
+    mode: str = "one-step",
+    pick_waypoint: int,
+    place_waypoint: int | None = None,
+    limits: TimingLimits | None = None,
+    grasp_speed: float | np.ndarray = GRASP_SPEED,
+    palm_pick_pose: tuple[np.ndarray, np.ndarray] | None = None,
+    rate: float = CONTROL_RATE_HZ,
+    dwell_s: float = CLOSE_TIME_S,
+    open_s: float = OPEN_TIME_S,
+    settle_s: float = SETTLE_TIME_S,
+    num_ticks: int | None = None,
+    points_per_segment: int = 100,
+) -> Execution:
+    """Time planned waypoints (batched, start included) and lay out the controller's ticks.
+
+    Args:
+        robot: the robot (limits, palm kinematics).
+        waypoints: (B, K + 1, 8) or (K + 1, 8) planned waypoints, the start first.
+        mode: ``one-step`` (grasp on the move at ``grasp_speed``) or ``two-step`` (stop at the
+            pick, close for ``dwell_s``, then the second plan).
+        pick_waypoint: index of the pick waypoint (the grasp pose).
+        place_waypoint: index of the place waypoint; must be the last (the default).
+        limits: joint limits of the timing (default the robot's planner limits).
+        grasp_speed: one-step only: the largest palm speed at the pick [m/s] (0 stops there).
+        palm_pick_pose: (position (3,) or (B, 3), rotation (3, 3) or (B, 3, 3)) of the palm at the
+            grasp; default the palm pose of the pick waypoint.
+        rate: control rate [Hz].
+        dwell_s: two-step only: standing time at the pick while the gripper closes [s].
+        open_s: standing time at the place while the gripper opens [s].
+        settle_s: simulated time after the place is complete [s].
+        num_ticks: horizon in ticks (default: what the longest candidate needs).
+        points_per_segment: the timing's grid resolution.
+    """
+    choose("mode", mode, MODES)
+    w = np.asarray(waypoints, dtype=float)
+    if w.ndim == 2:
+        w = w[None]
+    if w.ndim != 3 or w.shape[-1] != robot.num_q:
+        raise ConfigurationError(
+            f"waypoints must have shape (B, K + 1, {robot.num_q}); got {np.shape(waypoints)}"
+        )
+    num_knots = w.shape[1]
+    place_waypoint = num_knots - 1 if place_waypoint is None else place_waypoint
+    if place_waypoint != num_knots - 1:
+        raise ConfigurationError(
+            f"the place waypoint must be the last one ({num_knots - 1}); got {place_waypoint}"
+        )
+    if not 1 <= pick_waypoint < place_waypoint:
+        raise ConfigurationError(
+            f"pick_waypoint must be in 1..{place_waypoint - 1}; got {pick_waypoint}"
+        )
+    for name, value in (("dwell_s", dwell_s), ("open_s", open_s), ("settle_s", settle_s)):
+        if not value >= 0:
+            raise ConfigurationError(f"{name} must be >= 0 s; got {value}")
+    if not rate > 0:
+        raise ConfigurationError(f"rate must be positive [Hz]; got {rate}")
+    batch = w.shape[0]
+    n = points_per_segment
+    p = pick_waypoint
+
+    if mode == "one-step":
+        timed = _time_parameterize(
+            robot,
+            w,
+            limits=limits,
+            grasp_index=p,
+            grasp_speed=grasp_speed,
+            points_per_segment=n,
+        )
+        knots = _knot_times(timed, n)
+        durations = np.asarray(timed.duration)
+        ok = np.asarray(timed.ok)
+        t_pick, motion = knots[:, p], durations
+        pick_until, place_from = knots[:, p + 1], knots[:, -2]
+        dwell = np.zeros(batch)
+    else:
+        first = _time_parameterize(robot, w[:, : p + 1], limits=limits, points_per_segment=n)
+        second = _time_parameterize(robot, w[:, p:], limits=limits, points_per_segment=n)
+        d1, d2 = np.asarray(first.duration), np.asarray(second.duration)
+        ok = np.asarray(first.ok) & np.asarray(second.ok)
+        dwell = np.full(batch, float(dwell_s))
+        t_pick, motion = d1, d1 + dwell + d2
+        k2 = _knot_times(second, n)
+        pick_until = d1 + dwell + k2[:, 1]
+        place_from = d1 + dwell + k2[:, -2]
+
+    finite = ok & np.isfinite(motion)
+    motion = np.where(finite, motion, 0.0)
+    close_tick = np.ceil(np.where(finite, t_pick, 0.0) * rate - 1e-9).astype(np.int64)
+    release_tick = np.ceil(motion * rate - 1e-9).astype(np.int64)
+    open_ticks = int(np.ceil(open_s * rate - 1e-9))
+    end_tick = release_tick + open_ticks
+    needed = int(end_tick.max(initial=0)) + int(np.ceil(settle_s * rate - 1e-9)) + 1
+    if num_ticks is None:
+        num_ticks = needed
+    elif num_ticks < needed:
+        raise ConfigurationError(f"num_ticks={num_ticks} is too few: the executions need {needed}")
+    t = np.arange(num_ticks) / rate
+
+    tt = np.broadcast_to(t, (batch, num_ticks))
+    if mode == "one-step":
+        q, qd, _ = evaluate_trajectory(timed, tt)
+        q, qd = np.asarray(q), np.asarray(qd)
+    else:
+        q1, qd1, _ = (np.asarray(x) for x in evaluate_trajectory(first, tt))
+        t2 = tt - (d1 + dwell)[:, None]
+        q2, qd2, _ = (np.asarray(x) for x in evaluate_trajectory(second, t2))
+        in_first = (t2 < 0)[..., None]
+        q, qd = np.where(in_first, q1, q2), np.where(in_first, qd1, qd2)
+    # a failed timing holds the start
+    q = np.where(finite[:, None, None], q, w[:, :1])
+    qd = np.where(finite[:, None, None], qd, 0.0)
+
+    k = np.arange(num_ticks)
+    closed = (k[None] >= close_tick[:, None]) & (k[None] < release_tick[:, None])
+    gripper = np.where(closed, GRIPPER_CLOSED, GRIPPER_OPEN)
+
+    if palm_pick_pose is None:
+        pos, rot = frame_pose(robot, jnp.asarray(w[:, p]), PALM_FRAME)
+    else:
+        pos, rot = palm_pick_pose
+    pos = np.broadcast_to(np.asarray(pos, dtype=float), (batch, 3))
+    rot = np.broadcast_to(np.asarray(rot, dtype=float), (batch, 3, 3))
+    return Execution(
+        rate=float(rate),
+        mode=mode,
+        q_ref=q,
+        qd_ref=qd,
+        gripper=gripper,
+        close_tick=close_tick,
+        release_tick=release_tick,
+        end_tick=end_tick,
+        pick_support_until=np.where(finite, pick_until, 0.0),
+        place_support_from=np.where(finite, place_from, 0.0),
+        palm_pick_pos=np.array(pos),
+        palm_pick_rot=np.array(rot),
+        motion_time=motion,
+        ok=finite,
+    )

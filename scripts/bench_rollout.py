@@ -1,0 +1,261 @@
+"""Rollout throughput of the C (``mujoco.rollout``) and MJX backends, and the time to evaluate a
+batch of full pick-and-place candidates.
+
+Candidates: the planned default-scene trajectories of ``tests/data/rollout_plans.json`` (both
+planners' seeds with a straight final approach, ten in all), each executed one-step (grasp speed
+0.005 m/s) and two-step, with Gaussian noise (``--noise``, metres / radians) on the waypoints that
+are neither the start, the pre-grasp, the pick nor the place, so that every candidate differs.
+
+- **throughput**: physics steps per second (candidates x steps / wall time) of a warm call, for
+  each backend and candidate count, on the first ``--ticks`` control ticks of the executions (5
+  physics steps per tick). A rollout's cost is linear in its horizon, so the throughput of a
+  capped horizon is that of the whole execution; MJX on the CPU uses a shorter horizon
+  (``--mjx-ticks``) at the large counts. MJX's compile time is reported separately.
+- **full**: the time to build (time-parameterise), simulate and judge ``--full`` candidates of the
+  whole pick-and-place (the default backend of the device), and how many are executable.
+
+Run from the repository root::
+
+    python scripts/bench_rollout.py                       # CPU: results/bench_rollout.json
+    python scripts/bench_rollout.py --quick               # a minute; results/bench_rollout_quick.json
+    python scripts/bench_rollout.py --device gpu          # MJX 1,024-8,192 candidates and the
+                                                          # 1,024-candidate full evaluation;
+                                                          # results/bench_rollout_gpu.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+import jaxplan
+from jaxplan import execution, rollout
+from jaxplan.results import run_metadata, write_json_atomic
+
+FIXTURE = Path(__file__).resolve().parent.parent / "tests" / "data" / "rollout_plans.json"
+PICK = 5
+GRASP_SPEED = 0.005
+FIXED = (0, PICK - 1, PICK)  # start, pre-grasp, pick; the place (last) too
+
+
+def parse_args() -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--device", choices=("cpu", "gpu"), default="cpu")
+    parser.add_argument("--backends", nargs="+", default=None, help="default: c mjx (cpu), mjx")
+    parser.add_argument("--sizes", type=int, nargs="+", default=None)
+    parser.add_argument("--ticks", type=int, default=100, help="throughput horizon [ticks]")
+    parser.add_argument("--mjx-ticks", type=int, nargs=2, default=(10, 3),
+                        help="CPU MJX horizon below / from 256 candidates [ticks]")  # fmt: skip
+    parser.add_argument("--full", type=int, default=None, help="full pick-and-place candidates")
+    parser.add_argument("--full-backend", default=None)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--noise", type=float, default=0.002)
+    parser.add_argument("--x64", action="store_true", help="MJX in float64 (C is always)")
+    parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+    gpu = args.device == "gpu"
+    if args.backends is None:
+        args.backends = ["mjx"] if gpu else ["c", "mjx"]
+    if args.sizes is None:
+        args.sizes = [1024, 2048, 4096, 8192] if gpu else [1, 4, 16, 64, 256, 1024]
+    if args.full is None:
+        args.full = 1024 if gpu else 256
+    if args.full_backend is None:
+        args.full_backend = "mjx" if gpu else "c"
+    if args.quick:
+        args.sizes, args.ticks, args.full, args.repeats = [1, 16], 20, 16, 1
+        args.mjx_ticks = (3, 3)
+    if args.out is None:
+        name = "bench_rollout" + ("_gpu" if gpu else "") + ("_quick" if args.quick else "")
+        args.out = Path("results") / f"{name}.json"
+    return args
+
+
+def candidates(robot, count: int, noise: float, seed: int = 0) -> execution.Execution:
+    """``count`` distinct executions: the fixture's plans in both modes, perturbed."""
+    plans = json.loads(FIXTURE.read_text())["approach"]["plans"]
+    base = np.concatenate([np.array(p["waypoints"]) for p in plans.values()])
+    rng = np.random.default_rng(seed)
+    w = base[np.arange(count) % len(base)].copy()
+    free = [k for k in range(1, w.shape[1] - 1) if k not in FIXED]
+    w[:, free] += noise * rng.standard_normal((count, len(free), w.shape[2]))
+    half = count // 2
+    parts = []
+    if half:
+        parts.append(
+            execution.build_executions(
+                robot, w[:half], mode="one-step", pick_waypoint=PICK, grasp_speed=GRASP_SPEED
+            )
+        )
+    parts.append(execution.build_executions(robot, w[half:], mode="two-step", pick_waypoint=PICK))
+    num_ticks = max(p.num_ticks for p in parts)
+    return concatenate(parts, num_ticks)
+
+
+def concatenate(parts: list[execution.Execution], num_ticks: int) -> execution.Execution:
+    """One batch of executions (one-step and two-step), padded to ``num_ticks`` by holding."""
+
+    arrays = {}
+    for name in ("q_ref", "qd_ref", "gripper"):
+        rows = []
+        for p in parts:
+            x = np.asarray(getattr(p, name))
+            extra = num_ticks - x.shape[1]
+            hold = np.repeat(x[:, -1:], extra, axis=1)
+            if name == "qd_ref":
+                hold = np.zeros_like(hold)
+            rows.append(np.concatenate([x, hold], axis=1))
+        arrays[name] = np.concatenate(rows)
+    for name in ("close_tick", "release_tick", "end_tick", "pick_support_until",
+                 "place_support_from", "palm_pick_pos", "palm_pick_rot", "motion_time", "ok"):  # fmt: skip
+        arrays[name] = np.concatenate([np.asarray(getattr(p, name)) for p in parts])
+    return execution.Execution(rate=parts[0].rate, mode="mixed", **arrays)
+
+
+def timed(fn, repeats: int) -> tuple[float, list[float]]:
+    """First call (compilation for MJX) and the warm calls' times [s]."""
+    t0 = time.perf_counter()
+    fn()
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+        if times[-1] > 60.0:
+            break
+    return first, times
+
+
+def main() -> None:
+    args = parse_args()
+    if args.x64:
+        jax.config.update("jax_enable_x64", True)
+    if args.device == "gpu" and jax.default_backend() != "gpu":
+        raise SystemExit(f"--device gpu but JAX's default backend is {jax.default_backend()!r}")
+    scene = jaxplan.default_scene()
+    robot = scene.robot
+    sim = rollout.Simulator(scene)
+    nthread = os.cpu_count() or 1
+    load_start = os.getloadavg()
+    largest = max([*args.sizes, args.full])
+    t0 = time.perf_counter()
+    pool = candidates(robot, largest, args.noise)
+    build_all_s = time.perf_counter() - t0
+    sub = sim.substeps_for(pool.rate)
+    cells = []
+    for backend in args.backends:
+        for size in args.sizes:
+            ticks = args.ticks
+            if backend == "mjx" and args.device == "cpu":
+                ticks = args.mjx_ticks[0] if size < 256 else args.mjx_ticks[1]
+            ex = pool[np.arange(size)].head(ticks)
+
+            def call(ex=ex, backend=backend):
+                return rollout.run(sim, ex, backend, nthread=nthread)
+
+            repeats = args.repeats if size * ticks <= 64 * 100 or backend == "c" else 1
+            first, times = timed(call, repeats)
+            median = statistics.median(times)
+            steps = size * ticks * sub
+            cell = {
+                "backend": backend,
+                "candidates": size,
+                "horizon_ticks": ticks,
+                "physics_steps_per_candidate": ticks * sub,
+                "first_call_s": first,
+                "repeats": len(times),
+                "median_s": median,
+                "max_s": max(times),
+                "steps_per_s": steps / median,
+                "nthread": nthread if backend == "c" else None,
+            }
+            cells.append(cell)
+            print(
+                f"{backend:3s} {size:5d} candidates x {ticks * sub:4d} steps: "
+                f"{cell['steps_per_s']:12,.0f} steps/s (first call {first:.1f} s)",
+                flush=True,
+            )
+
+    # the whole pick-and-place for args.full candidates: timing, simulation, verdicts
+    t0 = time.perf_counter()
+    ex = candidates(robot, args.full, args.noise, seed=1)
+    build_s = time.perf_counter() - t0
+    if args.full_backend == "mjx":  # compile on a first call of the same shapes
+        t0 = time.perf_counter()
+        rollout.run(sim, ex, "mjx")
+        compile_and_run_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    summary = rollout.run(sim, ex, args.full_backend, nthread=nthread)
+    rollout_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    verdicts = rollout.judge(sim, ex, summary)
+    judge_s = time.perf_counter() - t0
+    executable = [v.executable for v in verdicts]
+    modes = ["one-step"] * (args.full // 2) + ["two-step"] * (args.full - args.full // 2)
+    full = {
+        "backend": args.full_backend,
+        "candidates": args.full,
+        "ticks": ex.num_ticks,
+        "physics_steps_per_candidate": ex.num_ticks * sub,
+        "build_s": build_s,
+        "rollout_s": rollout_s,
+        "judge_s": judge_s,
+        "total_s": build_s + rollout_s + judge_s,
+        "steps_per_s": args.full * ex.num_ticks * sub / rollout_s,
+        "executable": {
+            m: int(sum(e for e, mm in zip(executable, modes, strict=True) if mm == m))
+            for m in ("one-step", "two-step")
+        },
+        "candidates_per_mode": {m: modes.count(m) for m in ("one-step", "two-step")},
+        "fastest_executable_s": min(
+            (v.execution_time_s for v in verdicts if v.executable), default=None
+        ),
+    }
+    if args.full_backend == "mjx":
+        full["first_call_s"] = compile_and_run_s
+    print(
+        f"full pick-and-place, {args.full} candidates ({args.full_backend}): build {build_s:.1f} s, "
+        f"rollout {rollout_s:.1f} s, judge {judge_s:.1f} s; executable {full['executable']}",
+        flush=True,
+    )
+    payload = {
+        "meta": run_metadata(),
+        "settings": {
+            "device": args.device,
+            "physics_timestep_s": float(scene.model.opt.timestep),
+            "control_rate_hz": pool.rate,
+            "substeps": sub,
+            "mjx_dtype": "float64" if args.x64 else "float32",
+            "c_dtype": "float64",
+            "noise": args.noise,
+            "grasp_speed_one_step": GRASP_SPEED,
+            "candidate_build_s": build_all_s,
+            "load_average_start_end": [list(load_start), list(os.getloadavg())],
+        },
+        "notes": [
+            "steps_per_s = candidates x physics steps / median wall time of warm calls.",
+            "Throughput horizons are the first ticks of the executions (approach); a rollout's "
+            "cost is linear in its horizon. MJX on the CPU: 10 ticks below 256 candidates, "
+            "3 ticks from 256 on (extrapolate the whole execution at the same steps_per_s).",
+            "MJX: a physics model with the task's 44 contact slots plus collision detection on "
+            "the full model (1,574 slots) at every tick; C: the full model, contact sensors.",
+            "The development CPU is shared: load_average_start_end records the load (2 cores).",
+        ],
+        "throughput": cells,
+        "full_pick_and_place": full,
+    }
+    write_json_atomic(args.out, payload)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
