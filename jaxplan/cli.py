@@ -92,7 +92,45 @@ def _quat_wxyz(rot: np.ndarray) -> list[float]:
     return [float(x) for x in quat]
 
 
-def plan_record(result, scene) -> dict:
+def trajectory_record(result) -> dict | None:
+    """The returned seed's timed trajectory at the control rate (the planning joints in
+    ``joint_names`` order), the gripper command timeline and a ROS JointTrajectory-shaped
+    export; None if it was not simulated."""
+    if result.best is None or result.best not in result.simulated:
+        return None
+    ex = result.execution[list(result.simulated).index(result.best)]
+    dt = 1.0 / ex.rate
+    end = int(np.asarray(ex.end_tick)[0]) + 1
+    q = np.asarray(ex.q_ref[0])[:end]
+    qd = np.asarray(ex.qd_ref[0])[:end]
+    qdd = np.gradient(qd, dt, axis=0)  # of the 100 Hz reference (the spline's own, sampled)
+    t = np.arange(end) * dt
+    gripper = np.asarray(ex.gripper[0])[:end]
+    changes = [0] + [int(k) for k in np.flatnonzero(np.diff(gripper)) + 1]
+    names = list(result.joint_names)
+    return {
+        "rate_hz": ex.rate,
+        "t": t.tolist(),
+        "q": q.tolist(),
+        "qd": qd.tolist(),
+        "qdd": qdd.tolist(),
+        "gripper": [{"t": float(t[k]), "hand_motor_joint": float(gripper[k])} for k in changes],
+        "ros_joint_trajectory": {
+            "joint_names": names,
+            "points": [
+                {
+                    "positions": q[k].tolist(),
+                    "velocities": qd[k].tolist(),
+                    "accelerations": qdd[k].tolist(),
+                    "time_from_start": {"sec": int(t[k]), "nanosec": round(float(t[k] % 1) * 1e9)},
+                }
+                for k in range(end)
+            ],
+        },
+    }
+
+
+def plan_record(result, scene, perceived: bool = False) -> dict:
     """The JSON record of a plan (``plan.json``)."""
     from .results import run_metadata
 
@@ -124,6 +162,15 @@ def plan_record(result, scene) -> dict:
         "best_seed": best,
         "seed_status_counts": {name: statuses.count(name) for name in sorted(set(statuses))},
         "verification": {str(k): v for k, v in result.verified.items()},
+        "perceived": perceived,
+        "execution_time_s": result.execution_time_s,
+        "simulation": {
+            "verdict": result.simulated.get(best) if best is not None else None,
+            "candidates": {str(k): v for k, v in result.simulated.items()},
+            "lowest_cost_seed": result.lowest_cost,
+            "simulation_time_s": result.simulation_time_s,
+        },
+        "trajectory": trajectory_record(result),
         "meta": run_metadata(),
     }
 
@@ -161,7 +208,7 @@ def _plan(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     task = perceived_task(scene, seed=args.seed) if args.perceive else None
     result = plan(scene, mode=args.mode, num_seeds=args.seeds, key=args.seed, task=task)
-    record = plan_record(result, scene)
+    record = plan_record(result, scene, perceived=args.perceive)
     path = write_json_atomic(Path(args.out) / "plan.json", record)
     counts = ", ".join(f"{n} {k}" for k, n in record["seed_status_counts"].items())
     print(
@@ -171,6 +218,11 @@ def _plan(args: argparse.Namespace) -> int:
         print(
             f"  best seed {result.best}: cost {record['cost']:.3f}, path length {record['path_length']:.3f}, "
             f"grasp {record['grasp']}"
+        )
+    if result.execution_time_s is not None:
+        print(
+            f"  simulated execution {result.execution_time_s:.2f} s (fastest executable of "
+            f"{len(result.simulated)} simulated; lowest-cost seed {result.lowest_cost})"
         )
     print(f"  planning time {result.planning_time_s:.2f} s -> {path}")
     return 0 if result.best is not None else 1

@@ -5,6 +5,9 @@ horizontal principal axis of the object that points away from the robot, the fin
 closing across the other horizontal axis; both roll angles (palm +x up or down, i.e. the grasp
 turned 180 deg about the approach axis) are candidates. Place: the object upright at the place
 target, the palm approaching along the target site's +x (into the rack), the same grasp.
+Each grasp also has a pre-grasp pose (backed off along the approach) and a pre-place pose
+(backed out of the rack and lifted): the planner puts them at the waypoints before the pick
+and the place, so the hand closes in and the object enters the rack on short straight moves.
 """
 
 from __future__ import annotations
@@ -21,6 +24,13 @@ MAX_OPENING = 0.137
 """Pad separation of the open gripper [m]."""
 FINGER_CLEARANCE = 0.02
 """Smallest free space between a pad and the object when the gripper is open [m]."""
+PRE_PICK_DISTANCE = 0.08
+"""The pre-grasp pose: the pick pose backed off this far along the approach axis [m], so the
+hand reaches the object on a straight line with its final orientation."""
+PRE_PLACE_DISTANCE = 0.10
+"""The pre-place pose: the place pose backed off this far out of the rack [m] ..."""
+PRE_PLACE_LIFT = 0.02
+"""... and this much higher, so the carried object enters the rack above its board [m]."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,6 +47,10 @@ class Grasp:
     """Palm orientation at the place, world frame."""
     palm_T_object: tuple[np.ndarray, np.ndarray]
     """Object pose in the palm frame (position, rotation), constant while it is held."""
+    pre_pick_pos: np.ndarray
+    """Palm position of the pre-grasp pose (orientation ``pick_rot``) [m]."""
+    pre_place_pos: np.ndarray
+    """Palm position of the pre-place pose (orientation ``place_rot``) [m]."""
     label: str
     """Which principal axis the palm approaches along and which way it is rolled."""
 
@@ -89,6 +103,8 @@ def grasp_candidates(
                         place_pos=placed_pos,
                         place_rot=placed_rot,
                         palm_T_object=palm_T_obj,
+                        pre_pick_pos=pick_pos - PRE_PICK_DISTANCE * approach,
+                        pre_place_pos=placed_pos - PRE_PLACE_DISTANCE * into + PRE_PLACE_LIFT * up,
                         label=f"approach {'+-'[sign < 0]}axis{k}, palm x {'up' if roll > 0 else 'down'}",
                     )
                 )

@@ -60,6 +60,12 @@ class PlanConfig:
     """Two-step: waypoints of each of the two plans."""
     interp_points: int = 5
     """Collision check points between consecutive waypoints (besides the waypoints)."""
+    pre_poses: bool = False
+    """Constrain the waypoints before the pick and the place to the pre-grasp and pre-place
+    poses (``jaxplan.grasps``), so the hand closes in on the object, and carries it into the
+    rack, on short straight moves. Without them the hand turns 25-50 deg on the final approach
+    and knocks the object in simulation; with them, at the default solver iterations, no seed
+    of the default scene converges yet (0/8 in both modes), hence off by default."""
     margin: float = 0.005
     """Collision margin of the sphere model [m] (the spheres themselves are conservative)."""
     weights: tuple[float, ...] | None = None
@@ -70,6 +76,13 @@ class PlanConfig:
     """Std of the Gaussian noise added to seed waypoints, per joint [m, rad]."""
     verify_candidates: int = 16
     """At most this many converged seeds (cheapest first) are checked in MuJoCo."""
+    simulate: bool = False
+    """Time-parameterise and simulate the verified seeds (``jaxplan.rollout``) and return the
+    fastest executable one; False: return the cheapest verified seed, unsimulated."""
+    simulate_candidates: int = 8
+    """At most this many verified seeds (cheapest first) are simulated."""
+    backend: str | None = None
+    """Rollout backend: ``c`` (``mujoco.rollout``) or ``mjx``; default: ``mjx`` on a GPU."""
     solver: SolverConfig = dataclasses.field(default_factory=lambda: TRAJECTORY_SOLVER)
     """Trajectory solver settings."""
     ik_solver: SolverConfig = dataclasses.field(default_factory=lambda: IK_SOLVER)
@@ -101,10 +114,21 @@ class Plan:
     verified: dict[int, dict]
     """Seed -> MuJoCo verification report, for the seeds that were checked."""
     best: int | None
-    """The cheapest verified seed, or None when no seed passed."""
+    """The returned seed: the fastest one whose simulated execution is executable (with
+    ``simulate``), else the cheapest verified one; None when no seed passed."""
     pick_waypoint: int
     place_waypoint: int
     planning_time_s: float
+    simulation_time_s: float = 0.0
+    """Time spent timing and simulating the candidates (after planning) [s]."""
+    simulated: dict[int, dict] = dataclasses.field(default_factory=dict)
+    """Seed -> simulated execution verdict (``rollout.Verdict.to_dict``), for the simulated
+    seeds."""
+    execution: object | None = None
+    """The timed executions of the simulated seeds (``execution.Execution``), in the order of
+    ``simulated``; None without simulation."""
+    lowest_cost: int | None = None
+    """The cheapest verified seed (what taking the lowest cost would return)."""
 
     @property
     def success(self) -> bool:
@@ -123,6 +147,12 @@ class Plan:
 
     def status_names(self) -> list[str]:
         return [Status(int(s)).name.lower() for s in self.status]
+
+    @property
+    def execution_time_s(self) -> float | None:
+        """Simulated execution time of the returned seed [s] (None if not simulated)."""
+        verdict = self.simulated.get(self.best) if self.best is not None else None
+        return None if verdict is None else float(verdict["execution_time_s"])
 
 
 # --------------------------------------------------------------------------- the task
@@ -220,6 +250,21 @@ def resolve_task(scene: Scene) -> Task:
 # --------------------------------------------------------------------------- problems
 
 
+def _pose_targets(grasp: Grasp, pick: int | None, place: int | None, pre_poses: bool) -> list:
+    """Palm pose equalities: the pick at waypoint ``pick`` and the place at ``place`` (either
+    may be None), each preceded by its pre-pose at the waypoint before when ``pre_poses``."""
+    targets = []
+    if pick is not None:
+        if pre_poses and pick >= 2:
+            targets.append((pick - 1, grasp.pre_pick_pos, grasp.pick_rot))
+        targets.append((pick, grasp.pick_pos, grasp.pick_rot))
+    if place is not None:
+        if pre_poses and place - 1 > (pick or 0):
+            targets.append((place - 1, grasp.pre_place_pos, grasp.place_rot))
+        targets.append((place, grasp.place_pos, grasp.place_rot))
+    return targets
+
+
 def _problems(
     task: Task, grasp: Grasp, config: PlanConfig, q_start: np.ndarray, mode: str
 ) -> dict[str, PlanningProblem]:
@@ -239,13 +284,13 @@ def _problems(
     }  # fmt: skip
     if mode == "one-step":
         problems["one-step"] = build_problem(robot, obstacles, q_start, T,
-                                  [(p, grasp.pick_pos, grasp.pick_rot), (T, grasp.place_pos, grasp.place_rot)],
+                                  _pose_targets(grasp, p, T, config.pre_poses),
                                   pick_object=obj, pick_waypoint=p, carried=carried, carry_from=p,
                                   **supports, **common)  # fmt: skip
     else:
-        problems["pick"] = build_problem(robot, obstacles, q_start, T2, [(T2, grasp.pick_pos, grasp.pick_rot)],
+        problems["pick"] = build_problem(robot, obstacles, q_start, T2, _pose_targets(grasp, T2, None, config.pre_poses),
                                          pick_object=obj, pick_waypoint=T2, **common)  # fmt: skip
-        problems["place"] = build_problem(robot, obstacles, q_start, T2, [(T2, grasp.place_pos, grasp.place_rot)],
+        problems["place"] = build_problem(robot, obstacles, q_start, T2, _pose_targets(grasp, None, T2, config.pre_poses),
                                           pick_object=obj, carried=carried, carry_from=0, **supports, **common)  # fmt: skip
     return problems
 
@@ -495,15 +540,39 @@ def _finish(p: _Prepared, waypoints, fields, pick_wp: int, place_wp: int) -> Pla
         if status[s] == Status.CONVERGED
     ]
     real = p.task.truth or p.task
+    passed = []
     for s in order[: p.config.verify_candidates]:
         report = verify_trajectory(
             real, waypoints[s], pick_wp, place_wp, p.task.grasps[p.grasp_of_seed[s]]
         )
         verified[s] = report
         if report["ok"]:
-            best = s
-            break
-    elapsed = time.perf_counter() - p.start
+            passed.append(s)
+            if not p.config.simulate or len(passed) >= p.config.simulate_candidates:
+                break
+    lowest_cost = passed[0] if passed else None
+    best, simulated, execution = lowest_cost, {}, None
+    planned = time.perf_counter()
+    if p.config.simulate and passed:
+        from .rollout import evaluate
+
+        grasps = [p.task.grasps[p.grasp_of_seed[s]] for s in passed]
+        evaluation = evaluate(
+            p.scene,
+            waypoints[passed],
+            mode=p.mode,
+            pick_waypoint=pick_wp,
+            place_waypoint=place_wp,
+            palm_pick_pose=(
+                np.stack([g.pick_pos for g in grasps]),
+                np.stack([g.pick_rot for g in grasps]),
+            ),
+            backend=p.config.backend,
+        )
+        simulated = {s: v.to_dict() for s, v in zip(passed, evaluation.verdicts, strict=True)}
+        execution = evaluation.executions
+        best = None if evaluation.best is None else passed[evaluation.best]
+    simulation_time = time.perf_counter() - planned
     return Plan(
         mode=p.mode,
         scene=str(p.scene.path),
@@ -520,7 +589,11 @@ def _finish(p: _Prepared, waypoints, fields, pick_wp: int, place_wp: int) -> Pla
         best=best,
         pick_waypoint=pick_wp,
         place_waypoint=place_wp,
-        planning_time_s=elapsed,
+        planning_time_s=planned - p.start,
+        simulation_time_s=simulation_time,
+        simulated=simulated,
+        execution=execution,
+        lowest_cost=lowest_cost,
     )
 
 

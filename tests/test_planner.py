@@ -18,12 +18,14 @@ from jaxplan.scenarios import random_scene
 SEEDS = 8
 
 
-@pytest.fixture(scope="module", params=["one-step", "two-step"])
-def planned(request, scene):
-    return plan(scene, mode=request.param, num_seeds=SEEDS, key=0)
+@pytest.fixture(scope="module")
+def plans(scene):
+    return {mode: plan(scene, mode=mode, num_seeds=SEEDS, key=0) for mode in planner.MODES}
 
 
-def test_both_modes_succeed_on_the_default_scene(planned, scene):
+@pytest.mark.parametrize("mode", planner.MODES)
+def test_both_modes_succeed_on_the_default_scene(plans, mode, scene):
+    planned = plans[mode]
     assert planned.success, {s: r["problems"] for s, r in planned.verified.items()}
     T = 10
     assert planned.waypoints.shape == (SEEDS, T + 1, 8)
@@ -150,3 +152,22 @@ def test_planning_on_the_perceived_scene_succeeds_on_the_real_one(scene):
     # the pick pose aimed at is the perceived one: within a centimetre of the true grasp
     true_pick = task.truth.grasps[0].pick_pos
     assert np.linalg.norm(result.grasps[result.grasp[result.best]].pick_pos - true_pick) < 0.01
+
+
+def test_simulated_selection_returns_only_an_executable_seed(scene):
+    """With simulation on, the verified seeds are executed in MuJoCo and the returned seed is
+    the fastest executable one; when none is executable the plan is not a success."""
+    result = plan(scene, num_seeds=SEEDS, key=0, config=planner.PlanConfig(simulate=True))
+    assert result.simulated
+    assert all(result.verified[s]["ok"] for s in result.simulated)
+    verdicts = result.simulated.values()
+    assert all(v["execution_time_s"] > 0 for v in verdicts)
+    if result.best is None:
+        assert not any(v["executable"] for v in verdicts)
+    else:
+        chosen = result.simulated[result.best]
+        assert chosen["executable"]
+        assert all(
+            v["execution_time_s"] >= chosen["execution_time_s"] for v in verdicts if v["executable"]
+        )
+        assert result.execution_time_s == chosen["execution_time_s"]
