@@ -24,12 +24,12 @@ MAX_OPENING = 0.137
 """Pad separation of the open gripper [m]."""
 FINGER_CLEARANCE = 0.02
 """Smallest free space between a pad and the object when the gripper is open [m]."""
-PRE_PICK_DISTANCE = 0.08
+PRE_PICK_DISTANCE = 0.12
 """The pre-grasp pose: the pick pose backed off this far along the approach axis [m], so the
 hand reaches the object on a straight line with its final orientation."""
 PRE_PLACE_DISTANCE = 0.10
 """The pre-place pose: the place pose backed off this far out of the rack [m] ..."""
-PRE_PLACE_LIFT = 0.02
+PRE_PLACE_LIFT = 0.04
 """... and this much higher, so the carried object enters the rack above its board [m]."""
 
 

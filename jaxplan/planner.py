@@ -60,12 +60,13 @@ class PlanConfig:
     """Two-step: waypoints of each of the two plans."""
     interp_points: int = 5
     """Collision check points between consecutive waypoints (besides the waypoints)."""
-    pre_poses: bool = False
+    pre_poses: bool = True
     """Constrain the waypoints before the pick and the place to the pre-grasp and pre-place
     poses (``jaxplan.grasps``), so the hand closes in on the object, and carries it into the
     rack, on short straight moves. Without them the hand turns 25-50 deg on the final approach
-    and knocks the object in simulation; with them, at the default solver iterations, no seed
-    of the default scene converges yet (0/8 in both modes), hence off by default."""
+    and knocks the object in simulation (no executable seed on the default scene); with them,
+    8 seeds of the default scene: one-step 5 converge and verify, two-step 5 converge, 3 verify
+    and 1 executes in simulation (15.6 s)."""
     margin: float = 0.005
     """Collision margin of the sphere model [m] (the spheres themselves are conservative)."""
     weights: tuple[float, ...] | None = None
@@ -205,7 +206,7 @@ def _support_below(obstacles, point: np.ndarray, exclude: str) -> str:
         local = rot.T @ (point - center)
         if np.all(np.abs(local[:2]) <= half[:2]):
             gap = local[2] - half[2]
-            if -0.01 <= gap < best_gap:
+            if -0.01 <= gap <= 0.02 and gap < best_gap:  # it rests there
                 best, best_gap = name, gap
     if best is None:
         raise SceneError(f"nothing supports the point {np.round(point, 3).tolist()}")
