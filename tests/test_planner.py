@@ -147,7 +147,7 @@ def test_planning_on_the_perceived_scene_succeeds_on_the_real_one(scene):
 
     task = perceived_task(scene, seed=0)
     assert task.truth is not None and task.pick_support != task.truth.pick_support
-    result = plan(scene, num_seeds=4, task=task)
+    result = plan(scene, num_seeds=SEEDS, task=task)
     assert result.success, {s: r["problems"] for s, r in result.verified.items()}
     # the pick pose aimed at is the perceived one: within a centimetre of the true grasp
     true_pick = task.truth.grasps[0].pick_pos
