@@ -365,12 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Load the robot model and a scene, print a summary, and check jaxplan's forward "
         "kinematics against MuJoCo and Toyota's published values.",
     )
-    summary.add_argument(
-        "--scene",
-        default=None,
-        metavar="PATH",
-        help="scene MJCF file (default: the built-in scene)",
-    )
+    _scene_option(summary)
     summary.set_defaults(func=_summary)
 
     from .planner import MODES
@@ -381,12 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Plan the scene's pick-and-place (one trajectory, or two for two-step) over "
         "many seeds, verify the best in MuJoCo, and write DIR/plan.json.",
     )
-    planp.add_argument(
-        "--scene",
-        default=None,
-        metavar="PATH",
-        help="scene MJCF file (default: the built-in scene)",
-    )
+    _scene_option(planp)
     planp.add_argument(
         "--mode",
         default="one-step",
@@ -467,7 +457,7 @@ def build_parser() -> argparse.ArgumentParser:
         "print the median planning time and write DIR/bench.json. The full benchmarks are "
         "the scripts/bench_*.py of the repository.",
     )
-    bench.add_argument("--scene", default=None, metavar="PATH", help="scene MJCF file")
+    _scene_option(bench)
     bench.add_argument("--seeds", type=int, nargs="+", default=[16], help="seed counts")
     bench.add_argument("--mode", default="one-step", choices=MODES, help="planning mode")
     bench.add_argument("--repeats", type=int, default=3, help="warm calls per seed count")
@@ -488,6 +478,15 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--height", type=int, default=360, help="frame height in pixels")
     render.set_defaults(func=_render)
     return parser
+
+
+def _scene_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--scene",
+        default=None,
+        metavar="PATH",
+        help="scene MJCF file (default: the built-in scene)",
+    )
 
 
 def _device_option(parser: argparse.ArgumentParser) -> None:

@@ -42,8 +42,8 @@ TRAJECTORY_SOLVER = SolverConfig(
     collision_penalty=1e4,
     penalty_growth=3.0,
 )
-"""Default trajectory solver settings (at most 6 x 15 iterations; on 16 seeds of the default
-scene 14 converge, against 13 at 5 x 10 and 9 with a 10x weaker pose merit)."""
+"""Default trajectory solver settings (at most 6 x 15 iterations; chosen on the default scene,
+where 5 x 10 left more seeds unconverged; ``jaxplan sweep`` measures such choices)."""
 IK_SOLVER = SolverConfig(outer_iterations=5, inner_iterations=8, pose_penalty=1000.0)
 """Default IK solver settings."""
 
@@ -63,10 +63,8 @@ class PlanConfig:
     pre_poses: bool = True
     """Constrain the waypoints before the pick and the place to the pre-grasp and pre-place
     poses (``jaxplan.grasps``), so the hand closes in on the object, and carries it into the
-    rack, on short straight moves. Without them the hand turns 25-50 deg on the final approach
-    and knocks the object in simulation (no executable seed on the default scene); with them,
-    8 seeds of the default scene: one-step 5 converge and verify, two-step 5 converge, 3 verify
-    and 1 executes in simulation (15.6 s)."""
+    rack, on short straight moves. Without them the hand turns on the final approach and
+    knocks the object in simulation (``jaxplan.rollout``)."""
     margin: float = 0.005
     """Collision margin of the sphere model [m] (the spheres themselves are conservative)."""
     weights: tuple[float, ...] | None = None

@@ -31,6 +31,18 @@ def git_revision() -> str:
     return rev + ("-dirty" if dirty else "")
 
 
+def portable_path(text: str) -> str:
+    """A path as it may be recorded in a result: relative to the working directory when inside
+    it, else only its file name (a machine's absolute paths mean nothing elsewhere)."""
+    if not os.path.isabs(text):
+        return text
+    path = Path(text)
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return path.name
+
+
 def run_metadata() -> dict[str, Any]:
     """Revision, package versions, device and command line of this process."""
     import jax
@@ -46,7 +58,7 @@ def run_metadata() -> dict[str, Any]:
         "num_devices": len(devices),
         "cpu": platform.processor() or platform.machine(),
         "cpu_count": os.cpu_count(),
-        "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "command": " ".join([Path(sys.argv[0]).name, *map(portable_path, sys.argv[1:])]),
     }
 
 
