@@ -28,6 +28,7 @@ same rule holds in every backend, without a closed-loop watcher inside the rollo
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
@@ -37,7 +38,14 @@ from jaxtyping import Array, Bool, Float, Int
 from ._pytree import static_field as _static
 from .errors import ConfigurationError, choose
 from .kinematics import Robot, frame_pose
-from .timing import CONTROL_RATE_HZ, PALM_FRAME, TimingLimits, evaluate_trajectory
+from .timing import (
+    CONTROL_RATE_HZ,
+    PALM_FRAME,
+    PATH_KNOTS_PER_SEGMENT,
+    TimingLimits,
+    evaluate_trajectory,
+    path_knots,
+)
 from .timing import time_parameterize as _time_parameterize
 
 MODES = ("one-step", "two-step")
@@ -129,9 +137,9 @@ class Execution:
         return jax.tree_util.tree_map(lambda x: x[index], self)
 
 
-def _knot_times(timed, points_per_segment: int) -> np.ndarray:
+def _knot_times(timed, points_per_segment: int, knots_per_segment: int = 1) -> np.ndarray:
     """(B, K + 1) time at which each candidate's reference passes each waypoint."""
-    return np.asarray(timed.t)[:, ::points_per_segment]
+    return np.asarray(timed.t)[:, :: points_per_segment * knots_per_segment]
 
 
 def build_executions(
@@ -150,6 +158,7 @@ def build_executions(
     settle_s: float = SETTLE_TIME_S,
     num_ticks: int | None = None,
     points_per_segment: int = 100,
+    knots_per_segment: int = PATH_KNOTS_PER_SEGMENT,
 ) -> Execution:
     """Time planned waypoints (batched, start included) and lay out the controller's ticks.
 
@@ -169,7 +178,9 @@ def build_executions(
         open_s: standing time at the place while the gripper opens [s].
         settle_s: simulated time after the place is complete [s].
         num_ticks: horizon in ticks (default: what the longest candidate needs).
-        points_per_segment: the timing's grid resolution.
+        points_per_segment: the timing's grid resolution (intervals per planned segment).
+        knots_per_segment: spline knots per planned segment (``jaxplan.timing.path_knots``):
+            1 is the spline through the waypoints alone; 2 adds the segments' midpoints.
     """
     choose("mode", mode, MODES)
     w = np.asarray(waypoints, dtype=float)
@@ -195,32 +206,36 @@ def build_executions(
     if not rate > 0:
         raise ConfigurationError(f"rate must be positive [Hz]; got {rate}")
     batch = w.shape[0]
-    n = points_per_segment
+    kps = knots_per_segment
+    path = np.asarray(path_knots(w, kps))
+    n = max(2, math.ceil(points_per_segment / kps))  # grid intervals per spline segment
     p = pick_waypoint
 
     if mode == "one-step":
         timed = _time_parameterize(
             robot,
-            w,
+            path,
             limits=limits,
-            grasp_index=p,
+            grasp_index=p * kps,
             grasp_speed=grasp_speed,
             points_per_segment=n,
         )
-        knots = _knot_times(timed, n)
+        knots = _knot_times(timed, n, kps)
         durations = np.asarray(timed.duration)
         ok = np.asarray(timed.ok)
         t_pick, motion = knots[:, p], durations
         pick_until, place_from = knots[:, p + 1], knots[:, -2]
         dwell = np.zeros(batch)
     else:
-        first = _time_parameterize(robot, w[:, : p + 1], limits=limits, points_per_segment=n)
-        second = _time_parameterize(robot, w[:, p:], limits=limits, points_per_segment=n)
+        first = _time_parameterize(
+            robot, path[:, : p * kps + 1], limits=limits, points_per_segment=n
+        )
+        second = _time_parameterize(robot, path[:, p * kps :], limits=limits, points_per_segment=n)
         d1, d2 = np.asarray(first.duration), np.asarray(second.duration)
         ok = np.asarray(first.ok) & np.asarray(second.ok)
         dwell = np.full(batch, float(dwell_s))
         t_pick, motion = d1, d1 + dwell + d2
-        k2 = _knot_times(second, n)
+        k2 = _knot_times(second, n, kps)
         pick_until = d1 + dwell + k2[:, 1]
         place_from = d1 + dwell + k2[:, -2]
 

@@ -52,7 +52,14 @@ from .errors import ConfigurationError, JaxplanError
 from .kinematics import frame_pose, joint_values
 from .results import atomic_output, run_metadata
 from .scene import Scene, load_scene
-from .timing import CONTROL_RATE_HZ, PALM_FRAME, sample_trajectory, time_parameterize
+from .timing import (
+    CONTROL_RATE_HZ,
+    PALM_FRAME,
+    PATH_KNOTS_PER_SEGMENT,
+    path_knots,
+    sample_trajectory,
+    time_parameterize,
+)
 
 FORMATS = (".gif", ".mp4")
 """Animation formats by file suffix."""
@@ -219,11 +226,12 @@ def time_waypoints(
     joint values (S, 8) and the time the pick waypoint is passed [s]. One-step passes the pick
     at ``GRASP_SPEED``; two-step stops there."""
     speed = 0.0 if mode == "two-step" else GRASP_SPEED
-    n = 100
+    kps = PATH_KNOTS_PER_SEGMENT  # the path the executions follow (build_executions)
+    n = 100 // kps
     timed = time_parameterize(
         scene.robot,
-        jnp.asarray(waypoints),
-        grasp_index=pick_waypoint,
+        path_knots(jnp.asarray(waypoints), kps),
+        grasp_index=pick_waypoint * kps,
         grasp_speed=speed,
         points_per_segment=n,
     )
@@ -231,7 +239,7 @@ def time_waypoints(
         raise ConfigurationError("the plan's waypoints could not be timed (non-finite result)")
     samples = sample_trajectory(timed, CONTROL_RATE_HZ)
     count = int(samples.count)
-    t_pick = float(np.asarray(timed.t)[pick_waypoint * n])
+    t_pick = float(np.asarray(timed.t)[pick_waypoint * kps * n])
     return np.asarray(samples.t)[:count], np.asarray(samples.q)[:count], t_pick
 
 

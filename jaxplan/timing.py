@@ -44,6 +44,13 @@ _X_MAX = 1e10
 """Largest squared path speed [1/s^2]; only reached on segments along which nothing moves."""
 _SAMPLE_BLOCK = 128
 """Default sample counts are rounded up to a multiple of this, to share compiled shapes."""
+PATH_KNOTS_PER_SEGMENT = 2
+"""Spline knots per planned segment in an execution's path (``path_knots``): the waypoints and
+the middle of every straight segment between them. A spline through the waypoints alone bulges
+off the checked straight lines where short and long segments meet (on the default scene the
+open fingers swept 7-11 mm into the table between the pre-grasp and the grasp); the midpoints,
+which the planner checks for collision, hold it to the lines (42 mm clearance there) for 4% more
+execution time (``scripts/bench_rollout.py`` and the tests measure the result in simulation)."""
 
 
 @jax.tree_util.register_dataclass
@@ -206,6 +213,30 @@ def natural_spline(waypoints: Float[ArrayLike, "*batch K+1 N"]) -> Spline:
     """The natural cubic spline (C2, zero second derivative at the ends) through ``waypoints``,
     with knots at ``s = 0, 1, ..., K``."""
     return _natural_spline(_check_waypoints(waypoints, None))
+
+
+def path_knots(
+    waypoints: Float[ArrayLike, "*batch K+1 N"], knots_per_segment: int = PATH_KNOTS_PER_SEGMENT
+) -> Float[Array, "*batch K*k+1 N"]:
+    """The waypoints with ``knots_per_segment - 1`` evenly spaced points of the straight line
+    between consecutive waypoints inserted: waypoint ``i`` becomes knot ``i * knots_per_segment``.
+    A spline through them follows the planned (checked) straight segments more closely."""
+    if isinstance(knots_per_segment, bool) or not isinstance(knots_per_segment, int):
+        raise ConfigurationError(
+            f"knots_per_segment must be an integer >= 1; got {knots_per_segment!r}"
+        )
+    if knots_per_segment < 1:
+        raise ConfigurationError(
+            f"knots_per_segment must be an integer >= 1; got {knots_per_segment}"
+        )
+    w = _check_waypoints(waypoints, None)
+    if knots_per_segment == 1:
+        return w
+    frac = jnp.arange(knots_per_segment, dtype=w.dtype) / knots_per_segment
+    start, step = w[..., :-1, None, :], (w[..., 1:, :] - w[..., :-1, :])[..., None, :]
+    inner = start + frac[:, None] * step  # (..., K, k, N)
+    inner = inner.reshape(*w.shape[:-2], -1, w.shape[-1])
+    return jnp.concatenate([inner, w[..., -1:, :]], axis=-2)
 
 
 @jax.jit
