@@ -292,3 +292,34 @@ def test_sampling_errors(robot, timed):
         timing.sample_trajectory(timed, rate=0.0)
     with pytest.raises(jaxplan.ConfigurationError, match="num_samples=10 is too few"):
         timing.sample_trajectory(timed, num_samples=10)
+
+
+def test_path_knots_keep_the_waypoints_and_lie_on_the_segments():
+    rng = np.random.default_rng(3)
+    w = rng.normal(size=(2, 5, 8))
+    knots = np.asarray(timing.path_knots(w, 3))
+    assert knots.shape == (2, 13, 8)
+    np.testing.assert_allclose(knots[:, ::3], w, atol=1e-6)  # waypoint i is knot 3 i
+    for j in (1, 2):  # the inserted knots are on the straight segments, evenly spaced
+        np.testing.assert_allclose(
+            knots[:, j::3], w[:, :-1] + j / 3 * (w[:, 1:] - w[:, :-1]), atol=1e-6
+        )
+    np.testing.assert_allclose(np.asarray(timing.path_knots(w, 1)), w)
+    # the spline through the midpoints stays closer to the straight segments than the spline
+    # through the waypoints alone (here a short segment between long ones, as a pre-grasp)
+    line = np.array([[0.0, 0.0], [1.0, 0.0], [1.1, 0.0], [1.1, 1.0]])
+    line = np.pad(line, ((0, 0), (0, 6)))
+
+    def bulge(points):
+        spline = timing.natural_spline(points)
+        s = np.linspace(0, len(points) - 1, 2001)
+        q = np.asarray(timing.evaluate_spline(spline, s)[0])
+        return np.abs(q[:, 1][q[:, 0] < 1.0]).max()  # off the first segment (y = 0)
+
+    assert bulge(np.asarray(timing.path_knots(line, 2))) < 0.5 * bulge(line)
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True])
+def test_path_knots_rejects_a_bad_count(bad):
+    with pytest.raises(jaxplan.ConfigurationError, match="knots_per_segment must be an integer"):
+        timing.path_knots(np.zeros((3, 8)), bad)
