@@ -38,14 +38,18 @@ from jaxplan.kinematics import Robot, _fk_one
 from jaxplan.results import write_json_atomic
 from jaxplan.spheres import body_primitives, fit_spheres
 
-# Largest protrusion of the spheres beyond the geometry, per link [m]. 2 cm where it matters
-# most (arm, wrist, hand: they work close to the table, the shelf and the object); the large
-# boxy links would need hundreds of spheres at 2 cm (box corners), so they get more.
+# Largest protrusion of the spheres beyond the geometry, per link [m]. About 2 cm where it
+# matters most (arm, hand: they work close to the table, the shelf and the object; the upper arm
+# 1.2 cm, as many spheres, so that the folded arm of the start pose, 6 cm from the base column,
+# stays 7 mm clear of the base's spheres); the large boxy links would need hundreds of spheres at
+# 2 cm (box corners), so they get more, for about 100 spheres in all.
 PROTRUSION = {
-    "base_link": 0.045,
-    "torso_lift_link": 0.05,
-    "head_tilt_link": 0.07,
-    "arm_lift_link": 0.045,
+    "base_link": 0.05,
+    "torso_lift_link": 0.06,
+    "head_tilt_link": 0.09,
+    "arm_lift_link": 0.06,
+    "arm_flex_link": 0.012,
+    "wrist_roll_link": 0.023,
 }
 DEFAULT_PROTRUSION = 0.02
 SKIP_PLANES = ("base_link",)

@@ -143,7 +143,7 @@ def test_sphere_count_and_protrusion_report():
 
     data = json.loads(jaxplan.hsr_spheres().read_text())
     assert (
-        30 <= len(data["spheres"]) <= 130
+        30 <= len(data["spheres"]) <= 100
     )  # the issue asks for about 30-100; see spheres.json settings
     for link, report in data["report"]["links"].items():
         # the final coverage check may grow a sphere by up to half the 12 mm sample spacing
