@@ -198,7 +198,7 @@ def _select_device(device: str | None) -> None:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from .planner import perceived_task, plan
+    from .planner import PlanConfig, perceived_task, plan
     from .results import write_json_atomic
     from .scene import load_scene
 
@@ -207,7 +207,10 @@ def _plan(args: argparse.Namespace) -> int:
     _select_device(args.device)
     scene = load_scene(args.scene)
     task = perceived_task(scene, seed=args.seed) if args.perceive else None
-    result = plan(scene, mode=args.mode, num_seeds=args.seeds, key=args.seed, task=task)
+    config = PlanConfig(simulate=not args.no_simulate)
+    result = plan(
+        scene, mode=args.mode, num_seeds=args.seeds, key=args.seed, task=task, config=config
+    )
     record = plan_record(result, scene, perceived=args.perceive)
     path = write_json_atomic(Path(args.out) / "plan.json", record)
     counts = ", ".join(f"{n} {k}" for k, n in record["seed_status_counts"].items())
@@ -401,6 +404,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="model the scene from the head camera's simulated depth images (RANSAC planes, "
         "clusters, box fits) and plan on that; verification stays on the real scene",
+    )
+    planp.add_argument(
+        "--no-simulate",
+        action="store_true",
+        help="skip the simulated execution of the candidates: return the cheapest verified seed "
+        "(no trajectory, no execution time)",
     )
     _device_option(planp)
     planp.set_defaults(func=_plan)

@@ -75,9 +75,10 @@ class PlanConfig:
     """Std of the Gaussian noise added to seed waypoints, per joint [m, rad]."""
     verify_candidates: int = 16
     """At most this many converged seeds (cheapest first) are checked in MuJoCo."""
-    simulate: bool = False
+    simulate: bool = True
     """Time-parameterise and simulate the verified seeds (``jaxplan.rollout``) and return the
-    fastest executable one; False: return the cheapest verified seed, unsimulated."""
+    fastest executable one; False: return the cheapest verified seed, unsimulated (faster; its
+    timed execution is then unchecked)."""
     simulate_candidates: int = 8
     """At most this many verified seeds (cheapest first) are simulated."""
     backend: str | None = None
