@@ -13,7 +13,12 @@ Five cells per batch size, each one ``jax.jit`` of ``jax.vmap`` over a one-confi
 * ``per_sphere/res`` and ``per_sphere/res_jac``: ``collision_residual_per_sphere_one``, the same
   penalty folded per sphere (the rows a Gauss-Newton solver would use);
 * ``per_sphere_carried/res_jac``: per sphere with the pick object held in the hand
-  (``attach_object``) and removed from the obstacles.
+  (``attach_object``) and removed from the obstacles;
+* ``solver/res`` and ``solver/res_jac``, ``solver_carried/res_jac``: what the trajectory solver
+  evaluates, ``jaxplan.problem.collision_rows_at`` and ``collision_rows_and_jacobian_at`` (rows
+  per sphere, the Jacobian in closed form for the ``jacobian_rows`` largest rows) on the default
+  scene's one-step problem (its margin), at a check point before the pick and at one while
+  carrying.
 
 Each cell is warmed up (compiled) once, then repeated until about ``--budget`` seconds have passed
 (at least 3 and at most ``--repeats`` times); a cell whose outputs would exceed ``--max-gb`` is
@@ -48,6 +53,8 @@ from jaxplan.collision import (
     collision_residual_one,
     collision_residual_per_sphere_one,
 )
+from jaxplan.planner import PlanConfig, _problems, resolve_task
+from jaxplan.problem import collision_rows_and_jacobian_at, collision_rows_at
 from jaxplan.results import run_metadata, write_json_atomic
 
 DEFAULT_BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384, 65536)
@@ -63,6 +70,9 @@ CELLS = (
     ("per_sphere", "per_sphere", False, "res"),
     ("per_sphere", "per_sphere", False, "res_jac"),
     ("per_sphere_carried", "per_sphere", True, "res_jac"),
+    ("solver", "solver", False, "res"),
+    ("solver", "solver", False, "res_jac"),
+    ("solver_carried", "solver", True, "res_jac"),
 )
 
 
@@ -116,6 +126,30 @@ def batched_residual(robot, qs, obstacles, carried, margin, *, residual, jacobia
     if qs.shape[0] <= chunk:
         return jax.vmap(one)(qs)
     return jax.lax.map(one, qs, batch_size=chunk)
+
+
+@functools.partial(jax.jit, static_argnames=("jacobian", "chunk"))
+def batched_solver_rows(robot, qs, problem, check_point, *, jacobian, chunk):
+    """The solver's collision rows (and their closed-form Jacobian) at one check point."""
+
+    def one(q):
+        if jacobian:
+            return collision_rows_and_jacobian_at(robot, problem, q, check_point)
+        return collision_rows_at(robot, problem, q, check_point)
+
+    if qs.shape[0] <= chunk:
+        return jax.vmap(one)(qs)
+    return jax.lax.map(one, qs, batch_size=chunk)
+
+
+def solver_problem(scene):
+    """The default one-step problem of the scene's first grasp, and a check point before the
+    pick and one while carrying."""
+    task = resolve_task(scene)
+    config = PlanConfig()
+    problem = _problems(task, task.grasps[0], config, scene.q_start, "one-step")["one-step"]
+    carrying = np.flatnonzero(np.asarray(problem.carrying))
+    return problem, int(np.flatnonzero(~np.asarray(problem.carrying))[0]), int(carrying[-1])
 
 
 def residual_length(robot, obstacles, carried, residual: str, margin: float) -> int:
@@ -194,6 +228,12 @@ def bench_cell(ctx: dict, variant, residual, with_object, op, q_dev, args) -> di
     key = (variant, op, timed)
 
     def fn():
+        if residual == "solver":
+            point = ctx["carry_point"] if with_object else ctx["free_point"]
+            return jax.block_until_ready(
+                batched_solver_rows(robot, q_timed, ctx["problem"], point,
+                                    jacobian=jacobian, chunk=args.chunk)
+            )  # fmt: skip
         return jax.block_until_ready(
             batched_residual(
                 robot, q_timed, obstacles, carried, args.margin,
@@ -279,6 +319,11 @@ NOTES = [
     "this. Timing these cells in full (--max-jac-configs 0) takes 16 to 200 s per call here. "
     "checks.max_diff_chunked_vs_vmap_* confirm the chunked path gives identical results.",
     "Cells with skipped set were not run: their outputs alone would exceed max_output_gb.",
+    "solver: jaxplan.problem.collision_rows_at / collision_rows_and_jacobian_at on the default "
+    "scene's one-step PlanningProblem (first grasp, PlanConfig() margin, masks and "
+    "jacobian_rows): one row per robot and carried sphere; the Jacobian in closed form (sphere "
+    "centre Jacobians times distance gradients) for the jacobian_rows largest rows only. "
+    "solver_carried: at a check point with the object in the hand.",
 ]
 
 
@@ -290,7 +335,17 @@ def main() -> None:
     obstacles = scene.obstacles()
     carried = attach_object(scene.object_spheres(scene.pick_object), (GRASP_OFFSET, np.eye(3)))
     obstacles_carried = obstacles.without(scene.pick_object)
+    problem, free_point, carry_point = solver_problem(scene)
+    solver_length = int(
+        jax.eval_shape(
+            lambda q: collision_rows_at(robot, problem, q, free_point),
+            jnp.zeros(robot.num_q, jnp.float32),
+        ).shape[0]
+    )
     ctx = {
+        "problem": problem,
+        "free_point": free_point,
+        "carry_point": carry_point,
         "robot": robot,
         "obstacles": obstacles,
         "obstacles_carried": obstacles_carried,
@@ -302,6 +357,8 @@ def main() -> None:
             "per_sphere_carried": residual_length(
                 robot, obstacles_carried, carried, "per_sphere", args.margin
             ),
+            "solver": solver_length,
+            "solver_carried": solver_length,
         },
     }
     q_all = sample_configurations(robot, max(args.batch_sizes), args.seed, BASE_X, BASE_Y).astype(
@@ -321,7 +378,16 @@ def main() -> None:
     wall = time.perf_counter() - wall_start
     payload = {
         "meta": run_metadata(),
-        "settings": settings(args, scene, obstacles),
+        "settings": {
+            **settings(args, scene, obstacles),
+            "solver_problem": {
+                "mode": "one-step",
+                "margin_m": float(problem.margin),
+                "jacobian_rows": problem.jacobian_rows,
+                "check_points": {"before_pick": free_point, "carrying": carry_point},
+                "rows": solver_length,
+            },
+        },
         "notes": NOTES,
         "checks": check,
         "results": rows,
