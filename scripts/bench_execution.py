@@ -1,0 +1,200 @@
+"""Simulated execution time of one-step against two-step plans over randomised tasks, and what
+choosing the fastest executable candidate gains over taking the lowest-cost seed.
+
+Each task (``jaxplan.random_scene``: object pose on the table, shelf position) is planned in both
+modes with ``--seeds`` seeds (``--task-batch`` tasks per compiled call, ``plan_many``); the
+verified seeds (at most ``--candidates``, cheapest first) are timed and executed in MuJoCo
+(``jaxplan.rollout``) and judged. Per task and mode it records the fastest executable candidate's
+execution time and the lowest-cost verified seed's (and whether that one was executable).
+
+The summary compares the modes on the tasks where both found an executable plan: the ratio of
+one-step to two-step execution time per task (median, mean) and of their means (the issue's
+goal: at most 0.70; the paper: 20.15 s / 26.96 s = 0.75). Results are saved after every batch
+(atomically); ``--resume`` keeps the tasks already in ``--out``. Run from the repository root::
+
+    python scripts/bench_execution.py --tasks 100                       # this CPU (slow)
+    python scripts/bench_execution.py --tasks 100 --seeds 64 --task-batch 25 --device gpu
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+from jaxplan.planner import MODES, PlanConfig, plan_many
+from jaxplan.results import run_metadata, write_json_atomic
+from jaxplan.scenarios import random_scene
+
+PAPER_RATIO = 20.15 / 26.96
+GOAL_RATIO = 0.70
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--tasks", type=int, default=100, help="randomised tasks (seeds 0..N-1)")
+    parser.add_argument("--first-task", type=int, default=0, help="seed of the first task")
+    parser.add_argument("--seeds", type=int, default=16, help="planner seeds per task")
+    parser.add_argument("--task-batch", type=int, default=10, help="tasks per compiled call")
+    parser.add_argument("--candidates", type=int, default=8, help="simulated seeds per plan")
+    parser.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
+    parser.add_argument(
+        "--backend", default="c", choices=("c", "mjx"), help="rollout backend (default c)"
+    )
+    parser.add_argument("--device", choices=("cpu", "gpu"), default="cpu")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="default results/bench_execution.json"
+    )
+    parser.add_argument("--resume", action="store_true", help="keep the tasks already in --out")
+    args = parser.parse_args(argv)
+    for name in ("tasks", "seeds", "task_batch", "candidates"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be at least 1")
+    if args.first_task < 0:
+        parser.error("--first-task must be >= 0")
+    if args.out is None:
+        args.out = Path("results") / "bench_execution.json"
+    return args
+
+
+def task_record(result) -> dict:
+    """What one plan's simulated candidates say."""
+    verdicts = result.simulated
+    executable = {s: v for s, v in verdicts.items() if v["executable"]}
+    low = result.lowest_cost
+    low_v = verdicts.get(low) if low is not None else None
+    return {
+        "success": result.best is not None,
+        "verified": sum(bool(r.get("ok")) for r in result.verified.values()),
+        "simulated": len(verdicts),
+        "executable": len(executable),
+        "execution_time_s": result.execution_time_s,
+        "lowest_cost_seed": low,
+        "lowest_cost_executable": None if low_v is None else bool(low_v["executable"]),
+        "lowest_cost_execution_time_s": None if low_v is None else low_v["execution_time_s"],
+        "best_seed": result.best,
+        "planning_time_s": result.planning_time_s,
+        "simulation_time_s": result.simulation_time_s,
+        "reasons": sorted({r.split(" ")[0] for v in verdicts.values() for r in v["reasons"]}),
+    }
+
+
+def _stats(values: list[float]) -> dict | None:
+    if not values:
+        return None
+    return {
+        "n": len(values),
+        "mean": statistics.fmean(values),
+        "median": statistics.median(values),
+        "min": min(values),
+        "max": max(values),
+    }
+
+
+def summarise(tasks: dict[str, dict], modes: list[str]) -> dict:
+    out: dict = {"tasks": len(tasks), "modes": {}}
+    for mode in modes:
+        rows = [t[mode] for t in tasks.values() if mode in t]
+        ok = [r for r in rows if r["success"]]
+        gains = [
+            r["lowest_cost_execution_time_s"] - r["execution_time_s"]
+            for r in ok
+            if r["lowest_cost_executable"]
+        ]
+        out["modes"][mode] = {
+            "tasks": len(rows),
+            "executable_plan_rate": len(ok) / len(rows) if rows else None,
+            "execution_time_s": _stats([r["execution_time_s"] for r in ok]),
+            "planning_time_s": _stats([r["planning_time_s"] for r in rows]),
+            "simulation_time_s": _stats([r["simulation_time_s"] for r in rows]),
+            "lowest_cost_seed_executable_rate": (
+                sum(bool(r["lowest_cost_executable"]) for r in ok) / len(ok) if ok else None
+            ),
+            "rescued_by_simulation": sum(r["lowest_cost_executable"] is False for r in ok),
+            "fastest_over_lowest_cost_gain_s": _stats(gains),
+        }
+    if {"one-step", "two-step"} <= set(modes):
+        both = [
+            t for t in tasks.values()
+            if t.get("one-step", {}).get("success") and t.get("two-step", {}).get("success")
+        ]  # fmt: skip
+        ratios = [
+            t["one-step"]["execution_time_s"] / t["two-step"]["execution_time_s"] for t in both
+        ]
+        one = [t["one-step"]["execution_time_s"] for t in both]
+        two = [t["two-step"]["execution_time_s"] for t in both]
+        ratio_of_means = statistics.fmean(one) / statistics.fmean(two) if both else None
+        out["one_step_over_two_step"] = {
+            "tasks_both_executable": len(both),
+            "per_task_ratio": _stats(ratios),
+            "ratio_of_means": ratio_of_means,
+            "one_step_faster_tasks": sum(r < 1.0 for r in ratios),
+            "goal": GOAL_RATIO,
+            "goal_met": None if ratio_of_means is None else ratio_of_means <= GOAL_RATIO,
+            "paper_ratio": PAPER_RATIO,
+        }
+    return out
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    if args.device == "gpu" and jax.default_backend() != "gpu":
+        sys.exit("--device gpu: JAX sees no GPU")
+    config = PlanConfig(simulate=True, simulate_candidates=args.candidates, backend=args.backend)
+    tasks: dict[str, dict] = {}
+    if args.resume and args.out.is_file():
+        tasks = json.loads(args.out.read_text()).get("tasks", {})
+    wanted = [args.first_task + i for i in range(args.tasks)]
+    todo = [s for s in wanted if str(s) not in tasks]
+    start = time.perf_counter()
+
+    def save() -> None:
+        kept = {str(s): tasks[str(s)] for s in wanted if str(s) in tasks}
+        record = {
+            "meta": run_metadata(),
+            "settings": {
+                "tasks": args.tasks,
+                "first_task": args.first_task,
+                "seeds": args.seeds,
+                "task_batch": args.task_batch,
+                "candidates": args.candidates,
+                "modes": args.modes,
+                "backend": args.backend,
+                "device": jax.default_backend(),
+            },
+            "notes": [
+                "Per task and mode: the fastest executable candidate's simulated execution time "
+                "(execution_time_s) and the lowest-cost verified seed's; None where no candidate "
+                "was executable (success false).",
+                "one_step_over_two_step compares the modes on the tasks where both succeeded.",
+                "planning_time_s is the batch's wall time to verified plans (the tasks of one "
+                "compiled call share it); simulation_time_s is per task.",
+            ],
+            "summary": summarise(kept, args.modes),
+            "tasks": kept,
+            "wall_time_s": time.perf_counter() - start,
+        }
+        write_json_atomic(args.out, record)
+
+    for lo in range(0, len(todo), args.task_batch):
+        chunk = todo[lo : lo + args.task_batch]
+        scenes = [random_scene(s) for s in chunk]
+        for mode in args.modes:
+            plans = plan_many(scenes, mode=mode, num_seeds=args.seeds, key=chunk[0], config=config)
+            for s, result in zip(chunk, plans, strict=True):
+                tasks.setdefault(str(s), {})[mode] = task_record(result)
+        save()
+        done = len(todo[: lo + len(chunk)])
+        print(f"{done}/{len(todo)} tasks ({time.perf_counter() - start:.0f} s)", file=sys.stderr)
+    save()
+    summary = summarise({str(s): tasks[str(s)] for s in wanted if str(s) in tasks}, args.modes)
+    print(json.dumps(summary, indent=2))
+
+
+if __name__ == "__main__":
+    main()
