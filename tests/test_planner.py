@@ -140,18 +140,33 @@ def test_mujoco_sees_a_collision_the_verifier_must_reject(scene):
     assert any("contact" in p for p in report["problems"])
 
 
-def test_planning_on_the_perceived_scene_succeeds_on_the_real_one(scene):
-    """Plan on what the head camera sees (noisy depth, segmentation, box fits); the returned
-    plan is verified on the real geometry of the scene file."""
+def test_planning_on_the_perceived_scene_succeeds_on_the_real_one(scene, tmp_path):
+    """End to end through the command line: ``jaxplan plan --perceive`` senses (noisy depth),
+    models (segmentation, box fits), plans on that model, verifies on the real geometry and
+    executes the candidates in a simulation of the real scene."""
+    import json
+
+    from jaxplan import cli
     from jaxplan.planner import perceived_task
 
-    task = perceived_task(scene, seed=0)
+    task = perceived_task(scene, seed=0)  # what the command plans on (its --seed is 0)
     assert task.truth is not None and task.pick_support != task.truth.pick_support
-    result = plan(scene, num_seeds=SEEDS, task=task)
-    assert result.success, {s: r["problems"] for s, r in result.verified.items()}
+    assert cli.main(["plan", "--perceive", "--seeds", str(SEEDS), "--out", str(tmp_path)]) == 0
+    record = json.loads((tmp_path / "plan.json").read_text())
+    assert record["perceived"] and record["status"] == "success"
     # the pick pose aimed at is the perceived one: within a centimetre of the true grasp
-    true_pick = task.truth.grasps[0].pick_pos
-    assert np.linalg.norm(result.grasps[result.grasp[result.best]].pick_pos - true_pick) < 0.01
+    true_picks = [g.pick_pos for g in task.truth.grasps]
+    perceived_pick = np.array(record["pick_pose"]["position"])
+    assert min(np.linalg.norm(perceived_pick - p) for p in true_picks) < 0.01
+    assert min(np.linalg.norm(perceived_pick - p) for p in true_picks) > 0.0  # not the truth
+    # simulated on the real scene: the real object ends at the real place target
+    verdict = record["simulation"]["verdict"]
+    assert verdict["executable"], verdict["reasons"]
+    data = scene.start_data()
+    target = data.site_xpos[scene.model.site(scene.place_target).id]
+    assert np.linalg.norm(np.array(verdict["final_object_pos"]) - target) < 0.02
+    assert record["execution_time_s"] == verdict["execution_time_s"]
+    assert len(record["trajectory"]["t"]) == len(record["trajectory"]["q"]) > 100
 
 
 def test_simulated_selection_returns_only_an_executable_seed(scene):
