@@ -197,13 +197,19 @@ def _select_device(device: str | None) -> None:
         ) from err
 
 
+def _at_least_one(args: argparse.Namespace, option: str) -> None:
+    """A clear error unless the count option ``--<option>`` is at least 1."""
+    value = getattr(args, option)
+    if value < 1:
+        raise ConfigurationError(f"--{option} must be at least 1; got {value}")
+
+
 def _plan(args: argparse.Namespace) -> int:
     from .planner import PlanConfig, perceived_task, plan
     from .results import write_json_atomic
     from .scene import load_scene
 
-    if args.seeds < 1:
-        raise ConfigurationError(f"--seeds must be at least 1; got {args.seeds}")
+    _at_least_one(args, "seeds")
     _select_device(args.device)
     scene = load_scene(args.scene)
     task = perceived_task(scene, seed=args.seed) if args.perceive else None
@@ -234,10 +240,8 @@ def _plan(args: argparse.Namespace) -> int:
 def _experiment(args: argparse.Namespace) -> int:
     from .experiments import run_paper_experiment, stderr_progress
 
-    if args.trials < 1:
-        raise ConfigurationError(f"--trials must be at least 1; got {args.trials}")
-    if args.seeds < 1:
-        raise ConfigurationError(f"--seeds must be at least 1; got {args.seeds}")
+    _at_least_one(args, "trials")
+    _at_least_one(args, "seeds")
     _select_device(args.device)
     summary = run_paper_experiment(
         args.out or args.name,
@@ -267,10 +271,8 @@ def _experiment(args: argparse.Namespace) -> int:
 def _sweep(args: argparse.Namespace) -> int:
     from .experiments import run_sweep, stderr_progress
 
-    if args.tasks < 1:
-        raise ConfigurationError(f"--tasks must be at least 1; got {args.tasks}")
-    if args.seeds < 1:
-        raise ConfigurationError(f"--seeds must be at least 1; got {args.seeds}")
+    _at_least_one(args, "tasks")
+    _at_least_one(args, "seeds")
     _select_device(args.device)
     summary = run_sweep(
         args.out or f"sweep_{args.axis}",

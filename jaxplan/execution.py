@@ -66,8 +66,8 @@ SETTLE_TIME_S = 0.6
 GRASP_SPEED = 0.005
 """Default one-step bound on the palm speed at the pick [m/s]. The gripper needs about 0.3 s to
 close, and the timing bounds the speed at the pick waypoint only, so the palm keeps accelerating
-while the pads close: on the default scene 0.005 m/s holds the object, 0.02 m/s already lets it
-slip enough to tilt it at the place, and the unbounded grasp (about 0.1 m/s) pushes it."""
+while the pads close: on the default scene 0.005 m/s holds the object and an unbounded grasp
+pushes it (``tests/test_rollout.py::test_grasp_too_fast_to_hold_fails_and_is_not_selected``)."""
 
 
 @jax.tree_util.register_dataclass

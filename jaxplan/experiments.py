@@ -628,15 +628,22 @@ def run_sweep(
         "base_config": config_record(base_config),
         "warmup": warmup,
     }
-    store = TrialStore(directory)
+    return _run_and_summarise(
+        directory, trials, meta, progress, warmup,
+        lambda records: _write_sweep_outputs(directory, spec, trials, records, meta),
+        (plot_sweep, "sweep.png") if plot else None,
+    )  # fmt: skip
 
-    def write(records: Mapping[str, dict]) -> dict[str, Any]:
-        return _write_sweep_outputs(directory, spec, trials, records, meta)
 
-    records = _run_trials(store, trials, meta, progress, warmup, write)
+def _run_and_summarise(directory, trials, meta, progress, warmup, write, figure) -> dict[str, Any]:
+    """Run the trials not yet in the folder's store (``write(records)`` rewrites the outputs
+    after each one), write the final outputs and, with ``figure = (plot, file name)``, draw the
+    figure from ``summary.json``."""
+    records = _run_trials(TrialStore(directory), trials, meta, progress, warmup, write)
     summary = write(records)
-    if plot:
-        plot_sweep(directory / "summary.json", directory / "sweep.png")
+    if figure is not None:
+        plot, name = figure
+        plot(directory / "summary.json", directory / name)
     return summary
 
 
@@ -1011,16 +1018,11 @@ def run_paper_experiment(
         ),
         "warmup": warmup,
     }
-    store = TrialStore(directory)
-
-    def write(records: Mapping[str, dict]) -> dict[str, Any]:
-        return _write_paper_outputs(directory, spec, specs, records, meta)
-
-    records = _run_trials(store, specs, meta, progress, warmup, write)
-    summary = write(records)
-    if plot:
-        figure_from_summary(directory / "summary.json", directory / "figure2.png")
-    return summary
+    return _run_and_summarise(
+        directory, specs, meta, progress, warmup,
+        lambda records: _write_paper_outputs(directory, spec, specs, records, meta),
+        (figure_from_summary, "figure2.png") if plot else None,
+    )  # fmt: skip
 
 
 def _write_paper_outputs(directory, spec, specs, records, meta) -> dict[str, Any]:

@@ -48,9 +48,9 @@ PATH_KNOTS_PER_SEGMENT = 2
 """Spline knots per planned segment in an execution's path (``path_knots``): the waypoints and
 the middle of every straight segment between them. A spline through the waypoints alone bulges
 off the checked straight lines where short and long segments meet (on the default scene the
-open fingers swept 7-11 mm into the table between the pre-grasp and the grasp); the midpoints,
-which the planner checks for collision, hold it to the lines (42 mm clearance there) for 4% more
-execution time (``scripts/bench_rollout.py`` and the tests measure the result in simulation)."""
+open fingers swept into the table between the pre-grasp and the grasp); the midpoints, which the
+planner checks for collision, hold it closer to the lines (``tests/test_timing.py``: under half
+the bulge) at the cost of sharper turns at the waypoints, i.e. slightly longer executions."""
 
 
 @jax.tree_util.register_dataclass

@@ -40,9 +40,9 @@ from jaxplan.spheres import body_primitives, fit_spheres
 
 # Largest protrusion of the spheres beyond the geometry, per link [m]. About 2 cm where it
 # matters most (arm, hand: they work close to the table, the shelf and the object; the upper arm
-# 1.2 cm, as many spheres, so that the folded arm of the start pose, 6 cm from the base column,
-# stays 7 mm clear of the base's spheres); the large boxy links would need hundreds of spheres at
-# 2 cm (box corners), so they get more, for about 100 spheres in all.
+# 1.2 cm, as many spheres, so that the folded arm of the start pose, close to the base column,
+# stays clear of the base's spheres by the planner's margin); the large boxy links would need
+# hundreds of spheres at 2 cm (box corners), so they get more, for about 100 spheres in all.
 PROTRUSION = {
     "base_link": 0.05,
     "torso_lift_link": 0.06,
