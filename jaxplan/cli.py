@@ -213,7 +213,7 @@ def _plan(args: argparse.Namespace) -> int:
     _select_device(args.device)
     scene = load_scene(args.scene)
     task = perceived_task(scene, seed=args.seed) if args.perceive else None
-    config = PlanConfig(simulate=not args.no_simulate)
+    config = PlanConfig(simulate=not args.no_simulate, backend=args.backend)
     result = plan(
         scene, mode=args.mode, num_seeds=args.seeds, key=args.seed, task=task, config=config
     )
@@ -239,6 +239,7 @@ def _plan(args: argparse.Namespace) -> int:
 
 def _experiment(args: argparse.Namespace) -> int:
     from .experiments import run_paper_experiment, stderr_progress
+    from .planner import PlanConfig
 
     _at_least_one(args, "trials")
     _at_least_one(args, "seeds")
@@ -247,6 +248,7 @@ def _experiment(args: argparse.Namespace) -> int:
         args.out or args.name,
         trials=args.trials,
         num_seeds=args.seeds,
+        config=PlanConfig(backend=args.backend),
         perceive=not args.no_perception,
         perception_seed=args.seed,
         first_key=args.seed,
@@ -270,6 +272,7 @@ def _experiment(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     from .experiments import run_sweep, stderr_progress
+    from .planner import PlanConfig
 
     _at_least_one(args, "tasks")
     _at_least_one(args, "seeds")
@@ -279,6 +282,7 @@ def _sweep(args: argparse.Namespace) -> int:
         args.axis,
         args.values,
         args.tasks,
+        PlanConfig(backend=args.backend),
         mode=args.mode,
         num_seeds=args.seeds,
         key=args.seed,
@@ -414,6 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(no trajectory, no execution time)",
     )
     _device_option(planp)
+    _backend_option(planp)
     planp.set_defaults(func=_plan)
 
     from .experiments import AXES
@@ -437,6 +442,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", default=None, metavar="DIR", help="results folder (default results/paper)"
     )
     _device_option(exp)
+    _backend_option(exp)
     exp.set_defaults(func=_experiment)
 
     sweep = sub.add_parser(
@@ -459,6 +465,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--seed", type=int, default=0, help="planner key")
     sweep.add_argument("--out", default=None, metavar="DIR", help="results folder")
     _device_option(sweep)
+    _backend_option(sweep)
     sweep.set_defaults(func=_sweep)
 
     bench = sub.add_parser(
@@ -506,6 +513,18 @@ def _device_option(parser: argparse.ArgumentParser) -> None:
         choices=DEVICES,
         default=None,
         help="run JAX on the CPU or the GPU (default: JAX's choice, a GPU if there is one)",
+    )
+
+
+def _backend_option(parser: argparse.ArgumentParser) -> None:
+    from .rollout import BACKENDS
+
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default=None,
+        help="simulated execution: c (MuJoCo's multi-threaded mujoco.rollout) or mjx (MJX, "
+        "jitted); default: mjx when JAX runs on a GPU, else c",
     )
 
 
