@@ -8,9 +8,9 @@ with MuJoCo's offscreen renderer (``mujoco.Renderer``) and writes the animation 
    block ``{"qpos": [[...nq], ...], "t": [...]}`` (or ``"rate_hz"`` instead of ``t``; also
    accepted nested as ``simulation.trajectory``);
 2. ``trajectory``: the timed reference of the planning joints, ``{"t": [...], "q": [[...8], ...]}``;
-3. otherwise the waypoints, timed here as fast as the joint limits allow
-   (``jaxplan.timing.time_parameterize``; one-step grasps on the move at 0.05 m/s palm speed,
-   two-step stops at the pick) and sampled at 100 Hz.
+3. otherwise the waypoints, timed as the simulated execution times them
+   (``jaxplan.execution.build_executions``: one-step grasps on the move, two-step stops at the
+   pick while the gripper closes) and sampled at 100 Hz.
 
 In cases 2 and 3 the pick object is carried kinematically: from the moment the replay is nearest
 the pick waypoint, it keeps its pose relative to the palm (there is no physics in the replay; the
@@ -52,20 +52,10 @@ from .errors import ConfigurationError, JaxplanError
 from .kinematics import frame_pose, joint_values
 from .results import atomic_output, run_metadata
 from .scene import Scene, load_scene
-from .timing import (
-    CONTROL_RATE_HZ,
-    PALM_FRAME,
-    PATH_KNOTS_PER_SEGMENT,
-    path_knots,
-    sample_trajectory,
-    time_parameterize,
-)
+from .timing import CONTROL_RATE_HZ, PALM_FRAME
 
 FORMATS = (".gif", ".mp4")
 """Animation formats by file suffix."""
-GRASP_SPEED = 0.05
-"""Palm speed at the pick of a one-step plan when the waypoints are timed here [m/s] (the
-execution's default, ``jaxplan.execution.build_executions``)."""
 GL_BACKENDS = ("egl", "osmesa", "glfw")
 PATH_RGBA = (0.1, 0.45, 1.0, 0.9)
 WAYPOINT_RGBA = (1.0, 0.8, 0.1, 0.9)
@@ -222,25 +212,18 @@ def _waypoints(record: dict, scene: Scene) -> np.ndarray:
 def time_waypoints(
     scene: Scene, waypoints: np.ndarray, mode: str, pick_waypoint: int
 ) -> tuple[np.ndarray, np.ndarray, float]:
-    """Time waypoints as fast as the joint limits allow and sample them at 100 Hz: times (S,),
-    joint values (S, 8) and the time the pick waypoint is passed [s]. One-step passes the pick
-    at ``GRASP_SPEED``; two-step stops there."""
-    speed = 0.0 if mode == "two-step" else GRASP_SPEED
-    kps = PATH_KNOTS_PER_SEGMENT  # the path the executions follow (build_executions)
-    n = 100 // kps
-    timed = time_parameterize(
-        scene.robot,
-        path_knots(jnp.asarray(waypoints), kps),
-        grasp_index=pick_waypoint * kps,
-        grasp_speed=speed,
-        points_per_segment=n,
-    )
-    if not bool(timed.ok):
+    """Time waypoints as the simulated execution does (``execution.build_executions``: one-step
+    passes the pick at its grasp speed, two-step stops there while the gripper closes) and
+    sample the motion at the controller's rate: times (S,), joint values (S, 8) and the time
+    the gripper is told to close [s]."""
+    from .execution import build_executions
+
+    ex = build_executions(scene.robot, waypoints, mode=mode, pick_waypoint=pick_waypoint)
+    if not bool(ex.ok[0]):
         raise ConfigurationError("the plan's waypoints could not be timed (non-finite result)")
-    samples = sample_trajectory(timed, CONTROL_RATE_HZ)
-    count = int(samples.count)
-    t_pick = float(np.asarray(timed.t)[pick_waypoint * kps * n])
-    return np.asarray(samples.t)[:count], np.asarray(samples.q)[:count], t_pick
+    count = int(ex.release_tick[0]) + 1  # until the robot arrives at the place
+    t = np.arange(count) / ex.rate
+    return t, np.asarray(ex.q_ref[0, :count]), int(ex.close_tick[0]) / ex.rate
 
 
 def _block(record: dict, name: str) -> dict | None:

@@ -99,9 +99,11 @@ def test_replay_follows_the_timed_waypoints_and_carries_the_object(scene):
     np.testing.assert_allclose(replay.qpos[0, adr], w[0], atol=1e-9)
     np.testing.assert_allclose(replay.qpos[-1, adr], w[-1], atol=1e-6)
     assert np.allclose(np.diff(replay.t), 0.01)  # the controller's 100 Hz
-    # every waypoint is passed: the replay comes within 1 mm (or mrad) of each
+    # every waypoint is passed: the replay comes within half a 100 Hz tick of each (a joint
+    # at its velocity limit moves that much between two samples)
+    v = np.asarray(robot.velocity_limit)
     for q in w:
-        assert np.min(np.max(np.abs(replay.qpos[:, adr] - q), axis=1)) < 1e-3
+        assert np.min(np.max(np.abs(replay.qpos[:, adr] - q) / v, axis=1)) <= 0.5 / 100 + 1e-9
     # the object stays put until the pick, then keeps its pose relative to the palm
     body = model.body(scene.pick_object).id
     obj = model.jnt_qposadr[model.body_jntadr[body]]
