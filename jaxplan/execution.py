@@ -142,6 +142,113 @@ def _knot_times(timed, points_per_segment: int, knots_per_segment: int = 1) -> n
     return np.asarray(timed.t)[:, :: points_per_segment * knots_per_segment]
 
 
+@dataclasses.dataclass(frozen=True)
+class _Timing:
+    """The timed motion of a batch of candidates, before it is laid out in ticks."""
+
+    ok: np.ndarray
+    t_pick: np.ndarray
+    motion: np.ndarray
+    pick_until: np.ndarray
+    place_from: np.ndarray
+    dwell: np.ndarray
+    timed: object = None
+    first: object = None
+    second: object = None
+    d1: np.ndarray | None = None
+
+
+def _time(
+    robot, waypoints, mode, pick_waypoint, place_waypoint, limits, grasp_speed, dwell_s,
+    points_per_segment, knots_per_segment,
+) -> tuple[np.ndarray, _Timing]:  # fmt: skip
+    """Checked (B, K + 1, 8) waypoints and their timed motion (``build_executions``' modes)."""
+    choose("mode", mode, MODES)
+    w = np.asarray(waypoints, dtype=float)
+    if w.ndim == 2:
+        w = w[None]
+    if w.ndim != 3 or w.shape[-1] != robot.num_q:
+        raise ConfigurationError(
+            f"waypoints must have shape (B, K + 1, {robot.num_q}); got {np.shape(waypoints)}"
+        )
+    num_knots = w.shape[1]
+    place_waypoint = num_knots - 1 if place_waypoint is None else place_waypoint
+    if place_waypoint != num_knots - 1:
+        raise ConfigurationError(
+            f"the place waypoint must be the last one ({num_knots - 1}); got {place_waypoint}"
+        )
+    if not 1 <= pick_waypoint < place_waypoint:
+        raise ConfigurationError(
+            f"pick_waypoint must be in 1..{place_waypoint - 1}; got {pick_waypoint}"
+        )
+    if not dwell_s >= 0:
+        raise ConfigurationError(f"dwell_s must be >= 0 s; got {dwell_s}")
+    batch = w.shape[0]
+    kps = knots_per_segment
+    path = np.asarray(path_knots(w, kps))
+    n = max(2, math.ceil(points_per_segment / kps))  # grid intervals per spline segment
+    p = pick_waypoint
+    if mode == "one-step":
+        timed = _time_parameterize(
+            robot,
+            path,
+            limits=limits,
+            grasp_index=p * kps,
+            grasp_speed=grasp_speed,
+            points_per_segment=n,
+        )
+        knots = _knot_times(timed, n, kps)
+        durations = np.asarray(timed.duration)
+        return w, _Timing(
+            ok=np.asarray(timed.ok),
+            t_pick=knots[:, p],
+            motion=durations,
+            pick_until=knots[:, p + 1],
+            place_from=knots[:, -2],
+            dwell=np.zeros(batch),
+            timed=timed,
+        )
+    first = _time_parameterize(robot, path[:, : p * kps + 1], limits=limits, points_per_segment=n)
+    second = _time_parameterize(robot, path[:, p * kps :], limits=limits, points_per_segment=n)
+    d1, d2 = np.asarray(first.duration), np.asarray(second.duration)
+    dwell = np.full(batch, float(dwell_s))
+    k2 = _knot_times(second, n, kps)
+    return w, _Timing(
+        ok=np.asarray(first.ok) & np.asarray(second.ok),
+        t_pick=d1,
+        motion=d1 + dwell + d2,
+        pick_until=d1 + dwell + k2[:, 1],
+        place_from=d1 + dwell + k2[:, -2],
+        dwell=dwell,
+        first=first,
+        second=second,
+        d1=d1,
+    )
+
+
+def motion_times(
+    robot: Robot,
+    waypoints: Float[Array, "B K+1 8"],
+    *,
+    mode: str = "one-step",
+    pick_waypoint: int,
+    place_waypoint: int | None = None,
+    limits: TimingLimits | None = None,
+    grasp_speed: float | np.ndarray = GRASP_SPEED,
+    dwell_s: float = CLOSE_TIME_S,
+    points_per_segment: int = 100,
+    knots_per_segment: int = PATH_KNOTS_PER_SEGMENT,
+) -> np.ndarray:
+    """(B,) duration of each candidate's timed motion, as ``build_executions`` times it (dwell
+    included, gripper opening not; inf where the timing fails), without sampling the ticks:
+    cheap enough to rank thousands of candidates by how fast they would run."""
+    _, timing = _time(
+        robot, waypoints, mode, pick_waypoint, place_waypoint, limits, grasp_speed, dwell_s,
+        points_per_segment, knots_per_segment,
+    )  # fmt: skip
+    return np.where(timing.ok & np.isfinite(timing.motion), timing.motion, np.inf)
+
+
 def build_executions(
     robot: Robot,
     waypoints: Float[Array, "B K+1 8"],
@@ -182,63 +289,19 @@ def build_executions(
         knots_per_segment: spline knots per planned segment (``jaxplan.timing.path_knots``):
             1 is the spline through the waypoints alone; 2 adds the segments' midpoints.
     """
-    choose("mode", mode, MODES)
-    w = np.asarray(waypoints, dtype=float)
-    if w.ndim == 2:
-        w = w[None]
-    if w.ndim != 3 or w.shape[-1] != robot.num_q:
-        raise ConfigurationError(
-            f"waypoints must have shape (B, K + 1, {robot.num_q}); got {np.shape(waypoints)}"
-        )
-    num_knots = w.shape[1]
-    place_waypoint = num_knots - 1 if place_waypoint is None else place_waypoint
-    if place_waypoint != num_knots - 1:
-        raise ConfigurationError(
-            f"the place waypoint must be the last one ({num_knots - 1}); got {place_waypoint}"
-        )
-    if not 1 <= pick_waypoint < place_waypoint:
-        raise ConfigurationError(
-            f"pick_waypoint must be in 1..{place_waypoint - 1}; got {pick_waypoint}"
-        )
-    for name, value in (("dwell_s", dwell_s), ("open_s", open_s), ("settle_s", settle_s)):
+    w, timing = _time(
+        robot, waypoints, mode, pick_waypoint, place_waypoint, limits, grasp_speed, dwell_s,
+        points_per_segment, knots_per_segment,
+    )  # fmt: skip
+    for name, value in (("open_s", open_s), ("settle_s", settle_s)):
         if not value >= 0:
             raise ConfigurationError(f"{name} must be >= 0 s; got {value}")
     if not rate > 0:
         raise ConfigurationError(f"rate must be positive [Hz]; got {rate}")
-    batch = w.shape[0]
-    kps = knots_per_segment
-    path = np.asarray(path_knots(w, kps))
-    n = max(2, math.ceil(points_per_segment / kps))  # grid intervals per spline segment
-    p = pick_waypoint
-
-    if mode == "one-step":
-        timed = _time_parameterize(
-            robot,
-            path,
-            limits=limits,
-            grasp_index=p * kps,
-            grasp_speed=grasp_speed,
-            points_per_segment=n,
-        )
-        knots = _knot_times(timed, n, kps)
-        durations = np.asarray(timed.duration)
-        ok = np.asarray(timed.ok)
-        t_pick, motion = knots[:, p], durations
-        pick_until, place_from = knots[:, p + 1], knots[:, -2]
-        dwell = np.zeros(batch)
-    else:
-        first = _time_parameterize(
-            robot, path[:, : p * kps + 1], limits=limits, points_per_segment=n
-        )
-        second = _time_parameterize(robot, path[:, p * kps :], limits=limits, points_per_segment=n)
-        d1, d2 = np.asarray(first.duration), np.asarray(second.duration)
-        ok = np.asarray(first.ok) & np.asarray(second.ok)
-        dwell = np.full(batch, float(dwell_s))
-        t_pick, motion = d1, d1 + dwell + d2
-        k2 = _knot_times(second, n, kps)
-        pick_until = d1 + dwell + k2[:, 1]
-        place_from = d1 + dwell + k2[:, -2]
-
+    batch, p = w.shape[0], pick_waypoint
+    ok, t_pick, motion = timing.ok, timing.t_pick, timing.motion
+    pick_until, place_from, dwell = timing.pick_until, timing.place_from, timing.dwell
+    timed, first, second, d1 = timing.timed, timing.first, timing.second, timing.d1
     finite = ok & np.isfinite(motion)
     motion = np.where(finite, motion, 0.0)
     close_tick = np.ceil(np.where(finite, t_pick, 0.0) * rate - 1e-9).astype(np.int64)

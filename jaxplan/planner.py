@@ -1,9 +1,10 @@
 """One-step and two-step pick-and-place planning over many seeds, verified in MuJoCo.
 
 ``plan(scene, mode="one-step")`` plans the whole task as one trajectory (the paper: 10
-waypoints, pick pose at waypoint 5, place pose at 10); ``mode="two-step"`` plans a pick
-trajectory (5 waypoints) and then, from each pick result, a place trajectory (5 waypoints) with
-the object in the hand. Every seed is optimised by the augmented-Lagrangian solver in one
+waypoints, pick pose at waypoint 5, place pose at 10); ``mode="two-step"`` is the classical
+pipeline: it plans pick trajectories (5 waypoints), takes the cheapest one that MuJoCo
+verifies, as a pick planner on its own would, and then plans the place trajectory (5 waypoints,
+the object in the hand) from where it ends. Every seed is optimised by the augmented-Lagrangian solver in one
 vmapped call; the best seed is the cheapest one that MuJoCo's own collision detection on the real
 geometry confirms (no contact along the waypoints and their straight-line interpolation other
 than the intended ones, poses within 1 mm and 0.01 rad, limits held).
@@ -80,7 +81,8 @@ class PlanConfig:
     fastest executable one; False: return the cheapest verified seed, unsimulated (faster; its
     timed execution is then unchecked)."""
     simulate_candidates: int = 8
-    """At most this many verified seeds (cheapest first) are simulated."""
+    """At most this many verified seeds are simulated: the quickest by their timed motion
+    (``execution.motion_times``), and the cheapest verified seed besides."""
     backend: str | None = None
     """Rollout backend: ``c`` (``mujoco.rollout``) or ``mjx``; default: ``mjx`` on a GPU."""
     solver: SolverConfig = dataclasses.field(default_factory=lambda: TRAJECTORY_SOLVER)
@@ -299,6 +301,14 @@ def _stack(items):
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *items)
 
 
+def _select(items, index) -> PlanningProblem:
+    """``items[index[0]], items[index[1]], ...`` stacked along a new leading axis: the few
+    distinct items are stacked once, then gathered (stacking one copy per seed costs an XLA
+    concatenation of as many operands, whose compile time grows faster than the seed count)."""
+    index = jnp.asarray(np.asarray(index, dtype=np.int32))
+    return jax.tree_util.tree_map(lambda x: x[index], _stack(items))
+
+
 solve_seeds = jax.jit(jax.vmap(solve, in_axes=(None, 0, 0, None)))
 """The pure compiled core: ``solve_seeds(robot, problems, seeds, solver_config)`` optimises one
 seed (T, 8) per problem, problems stacked along a leading axis (grasps and tasks differ in data,
@@ -319,7 +329,9 @@ def _ik(task: Task, problems, config: PlanConfig, key: str, target: str, rng, me
         starts.append(
             ik_restarts(robot, pos, rot, config.ik_restarts, rng, float(task.scene.q_start[2]))
         )
-    batch = _stack([probs[key] for probs in problems for _ in range(config.ik_restarts)])
+    batch = _select(
+        [probs[key] for probs in problems], np.repeat(np.arange(len(problems)), config.ik_restarts)
+    )
     result = solve_seeds(
         robot, batch, jnp.asarray(np.concatenate(starts))[:, None], config.ik_solver
     )
@@ -355,7 +367,8 @@ class _Prepared:
     config: PlanConfig
     problems: list[dict[str, PlanningProblem]]
     grasp_of_seed: np.ndarray
-    q_place: np.ndarray
+    places: list[np.ndarray]
+    """Place IK solutions per grasp (cheapest first)."""
     seeds: np.ndarray
     rng: np.random.Generator
     start: float
@@ -384,6 +397,7 @@ def _prepare(
     problems = [_problems(task, g, config, q0, mode) for g in task.grasps]
     picks, pick_ok = _ik(task, problems, config, "ik_pick", "pick", rng, mesh)
     places, place_ok = _ik(task, problems, config, "ik_place", "place", rng, mesh)
+    places = [np.array(q) for q in places]
     # seeds go to the grasps in proportion to how reachable both of their poses are
     weight = np.minimum(pick_ok, place_ok).astype(float) + 1e-3
     grasp_of_seed = rng.choice(len(task.grasps), size=num_seeds, p=weight / weight.sum())
@@ -397,7 +411,7 @@ def _prepare(
     else:
         T2 = config.two_step_waypoints
         seeds = interpolate_seeds(q0, [(T2, q_pick)], T2, noise, rng)
-    return _Prepared(scene, task, mode, config, problems, grasp_of_seed, q_place, seeds, rng, start)
+    return _Prepared(scene, task, mode, config, problems, grasp_of_seed, places, seeds, rng, start)
 
 
 def _solve_stacked(
@@ -424,7 +438,7 @@ def _solve_stacked(
 def plan_many(
     scenes: list[Scene],
     mode: str = "one-step",
-    num_seeds: int = 64,
+    num_seeds: int = 16,
     key: int | jax.Array = 0,
     config: PlanConfig | None = None,
     mesh: Mesh | None = None,
@@ -449,7 +463,7 @@ def plan_many(
         for sc, task in zip(scenes, tasks, strict=True)
     ]
     if mode == "one-step":
-        batches = [_stack([p.problems[g]["one-step"] for g in p.grasp_of_seed]) for p in preps]
+        batches = [_select([pr["one-step"] for pr in p.problems], p.grasp_of_seed) for p in preps]
         results = _solve_stacked(robot, batches, [p.seeds for p in preps], config.solver, mesh)
         outcomes = []
         for p, result in zip(preps, results, strict=True):
@@ -460,30 +474,28 @@ def plan_many(
             outcomes.append((waypoints, result, config.pick_waypoint, config.num_waypoints))
     else:
         T2 = config.two_step_waypoints
-        batches = [_stack([p.problems[g]["pick"] for g in p.grasp_of_seed]) for p in preps]
+        batches = [_select([pr["pick"] for pr in p.problems], p.grasp_of_seed) for p in preps]
         firsts = _solve_stacked(robot, batches, [p.seeds for p in preps], config.solver, mesh)
+        # the classical two-step: the pick plan is chosen on its own (the cheapest one that
+        # MuJoCo verifies), then every seed plans the place from where it ends
+        chosen = [_choose_pick_plan(p, first, T2) for p, first in zip(preps, firsts, strict=True)]
         batches2, seeds2 = [], []
-        for p, first in zip(preps, firsts, strict=True):
-            q_mid = np.asarray(first.waypoints[:, -1])
-            q_place = p.q_place.copy()
-            q_place[:, 2] = wrap_near(q_place[:, 2], q_mid[:, 2])
-            noise = np.asarray(config.noise)
+        for p, first, c in zip(preps, firsts, chosen, strict=True):
+            g = int(p.grasp_of_seed[c])
+            p.grasp_of_seed = np.full(num_seeds, g)
+            q_mid = np.asarray(first.waypoints[c, -1])
+            places = p.places[g]
+            q_place = places[p.rng.integers(len(places), size=num_seeds)]
+            q_place[:, 2] = wrap_near(q_place[:, 2], np.full(num_seeds, q_mid[2]))
             seeds2.append(
-                np.stack(
-                    [
-                        interpolate_seeds(q_mid[s], [(T2, q_place[s : s + 1])], T2, noise, p.rng)[0]
-                        for s in range(num_seeds)
-                    ]
-                )
+                interpolate_seeds(q_mid, [(T2, q_place)], T2, np.asarray(config.noise), p.rng)
             )
-            batches2.append(
-                _stack(
-                    [
-                        dataclasses.replace(p.problems[g]["place"], q_start=jnp.asarray(q_mid[s]))
-                        for s, g in enumerate(p.grasp_of_seed)
-                    ]
-                )
-            )
+            place = dataclasses.replace(p.problems[g]["place"], q_start=jnp.asarray(q_mid))
+            batches2.append(_select([place], np.zeros(num_seeds, dtype=int)))
+        firsts = [
+            jax.tree_util.tree_map(lambda x, c=c: jnp.broadcast_to(x[c], x.shape), first)
+            for first, c in zip(firsts, chosen, strict=True)
+        ]
         seconds = _solve_stacked(robot, batches2, seeds2, config.solver, mesh)
         outcomes = []
         for p, first, second in zip(preps, firsts, seconds, strict=True):
@@ -511,10 +523,27 @@ def plan_many(
     ]
 
 
+def _choose_pick_plan(p: _Prepared, first, T2: int) -> int:
+    """Two-step: the seed whose pick plan is executed, chosen as a pick planner on its own
+    would: the cheapest converged pick plan that MuJoCo verifies (else the cheapest one, whose
+    whole trajectory then fails verification)."""
+    status, cost = np.asarray(first.status), np.asarray(first.cost)
+    converged = status == Status.CONVERGED
+    order = np.argsort(np.where(converged, cost, np.inf), kind="stable")
+    real = p.task.truth or p.task
+    q0 = np.asarray(p.scene.q_start)[None]
+    for s in order[converged[order]][: p.config.verify_candidates]:
+        waypoints = np.concatenate([q0, np.asarray(first.waypoints[s])])
+        grasp = p.task.grasps[p.grasp_of_seed[s]]
+        if verify_trajectory(real, waypoints, T2, None, grasp)["ok"]:
+            return int(s)
+    return int(order[0])
+
+
 def plan(
     scene: Scene,
     mode: str = "one-step",
-    num_seeds: int = 64,
+    num_seeds: int = 16,
     key: int | jax.Array = 0,
     config: PlanConfig | None = None,
     mesh: Mesh | None = None,
@@ -529,7 +558,9 @@ def plan(
 
 
 def _finish(p: _Prepared, waypoints, fields, pick_wp: int, place_wp: int) -> Plan:
-    """Verify the converged seeds (cheapest first) and assemble the Plan."""
+    """Verify converged seeds and assemble the Plan: the cheapest verified seed; with
+    ``simulate`` also the quickest ones (by their timed motion) until ``simulate_candidates``
+    pass, all of which are simulated."""
     status = np.asarray(fields.status)
     cost = np.asarray(fields.cost)
     verified: dict[int, dict] = {}
@@ -540,17 +571,35 @@ def _finish(p: _Prepared, waypoints, fields, pick_wp: int, place_wp: int) -> Pla
         if status[s] == Status.CONVERGED
     ]
     real = p.task.truth or p.task
-    passed = []
-    for s in order[: p.config.verify_candidates]:
-        report = verify_trajectory(
-            real, waypoints[s], pick_wp, place_wp, p.task.grasps[p.grasp_of_seed[s]]
+
+    def passes(s: int) -> bool:
+        if s not in verified:
+            grasp = p.task.grasps[p.grasp_of_seed[s]]
+            verified[s] = verify_trajectory(real, waypoints[s], pick_wp, place_wp, grasp)
+        return verified[s]["ok"]
+
+    by_cost = order[: p.config.verify_candidates]
+    passed: list[int] = []
+    if p.config.simulate and order:
+        # verify the candidates that would run fastest first (the simulation measures time,
+        # and the cheapest plans are often not the quickest: the cost weighs base metres and
+        # arm radians alike); timed for every seed, so the shapes do not depend on how many
+        # converged
+        from .execution import motion_times
+
+        times = motion_times(
+            p.scene.robot, waypoints, mode=p.mode, pick_waypoint=pick_wp, place_waypoint=place_wp
         )
-        verified[s] = report
-        if report["ok"]:
-            passed.append(s)
-            if not p.config.simulate or len(passed) >= p.config.simulate_candidates:
+        converged = set(order)
+        by_time = [int(s) for s in np.argsort(times, kind="stable") if s in converged]
+        for s in by_time[: p.config.verify_candidates]:
+            if len(passed) >= p.config.simulate_candidates:
                 break
-    lowest_cost = passed[0] if passed else None
+            if passes(s):
+                passed.append(s)
+    lowest_cost = next((s for s in by_cost if passes(s)), None)
+    if lowest_cost is not None and lowest_cost not in passed:
+        passed.append(lowest_cost)  # simulated too: what taking the lowest cost would give
     best, simulated, execution = lowest_cost, {}, None
     planned = time.perf_counter()
     if p.config.simulate and passed:
@@ -604,7 +653,7 @@ def verify_trajectory(
     task: Task,
     waypoints: np.ndarray,
     pick_waypoint: int,
-    place_waypoint: int,
+    place_waypoint: int | None,
     grasp: Grasp,
     resolution: float = 0.005,
 ) -> dict:
@@ -613,7 +662,8 @@ def verify_trajectory(
     straight-line interpolation, sampled so finely that no point of the robot or of the carried
     object moves more than ``resolution`` [m] between two samples (a bound from the joint
     steps and the robot's reach). Allowed contacts: the pick object with the hand (approach and
-    carrying), with its support right after the pick and with the rack on the way in."""
+    carrying), with its support right after the pick and with the rack on the way in.
+    ``place_waypoint=None`` checks a pick plan alone (it ends at the pick)."""
     scene = task.scene
     model, robot = scene.model, scene.robot
     data = mujoco.MjData(model)
@@ -632,10 +682,10 @@ def verify_trajectory(
     # robot joint values are affine in q (couplings are linear): interpolate them directly
     waypoint_joints = np.asarray(joint_values(robot, jnp.asarray(waypoints)))
     pose_errors = {}
-    for label, t, pos, rot in (
-        ("pick", pick_waypoint, grasp.pick_pos, grasp.pick_rot),
-        ("place", place_waypoint, grasp.place_pos, grasp.place_rot),
-    ):
+    targets = [("pick", pick_waypoint, grasp.pick_pos, grasp.pick_rot)]
+    if place_waypoint is not None:
+        targets.append(("place", place_waypoint, grasp.place_pos, grasp.place_rot))
+    for label, t, pos, rot in targets:
         _set_state(
             scene, data, np.asarray(joint_values(robot, waypoints[t])), adr, None, obj_adr, palm
         )
@@ -663,7 +713,7 @@ def verify_trajectory(
             allowed_partner |= ~robot_geom  # the object resting where it stands
         if seg == pick_waypoint:
             allowed_partner[geom_id[task.pick_support]] = True  # lifting it off its support
-        if seg == T - 1:
+        if seg == T - 1 and place_waypoint is not None:
             allowed_partner[geom_id[task.place_support]] = True  # setting it down on the rack
         for k in range(len(joints)):
             _set_state(

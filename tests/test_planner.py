@@ -7,6 +7,7 @@ the sphere model the solver used.
 import copy
 import dataclasses
 
+import jax
 import numpy as np
 import pytest
 
@@ -50,6 +51,41 @@ def test_both_modes_succeed_on_the_default_scene(plans, mode, scene):
     lower, upper = np.asarray(scene.robot.q_lower), np.asarray(scene.robot.q_upper)
     assert np.all(planned.waypoints[best] >= lower - 1e-9)
     assert np.all(planned.waypoints[best] <= upper + 1e-9)
+
+
+def test_two_step_executes_the_cheapest_verified_pick_plan_then_plans_the_place(plans, scene):
+    """Two-step is the classical pipeline: every seed shares one pick plan, the cheapest of the
+    pick plans that MuJoCo verifies on its own, and plans its place from where it ends."""
+    planned = plans["two-step"]
+    pick_part = planned.waypoints[:, : planned.pick_waypoint + 1]
+    np.testing.assert_array_equal(pick_part, np.broadcast_to(pick_part[:1], pick_part.shape))
+    assert len(set(planned.grasp.tolist())) == 1
+    grasp = planned.grasps[planned.grasp[0]]
+    report = verify_trajectory(
+        resolve_task(scene), pick_part[0], planned.pick_waypoint, None, grasp
+    )
+    assert report["ok"], report["problems"]
+    assert set(report["pose_errors"]) == {"pick"}
+    # the place plans differ (their own seeds) and start at the pick
+    assert not np.allclose(planned.waypoints[0, -3:-1], planned.waypoints[1, -3:-1])
+
+
+def test_select_equals_stacking_one_problem_per_seed(scene):
+    """``_select`` (stack the grasps' problems once, then gather) builds the same batch as
+    stacking one copy per seed."""
+    task = resolve_task(scene)
+    config = planner.PlanConfig()
+    problems = [planner._problems(task, g, config, scene.q_start, "one-step")["one-step"]
+                for g in task.grasps[:2]]  # fmt: skip
+    index = np.array([1, 0, 1, 1])
+    gathered = planner._select(problems, index)
+    stacked = planner._stack([problems[i] for i in index])
+    assert jax.tree_util.tree_structure(gathered) == jax.tree_util.tree_structure(stacked)
+    leaves = zip(
+        jax.tree_util.tree_leaves(gathered), jax.tree_util.tree_leaves(stacked), strict=True
+    )
+    for a, b in leaves:
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_batched_tasks_equal_single_plans_and_do_not_recompile(scene):

@@ -16,6 +16,7 @@ import pytest
 import jaxplan
 from jaxplan import execution, rollout
 from jaxplan.scenarios import random_scene
+from jaxplan.timing import TimingLimits
 
 FIXTURE = Path(__file__).resolve().parent / "data" / "rollout_plans.json"
 PICK = 5
@@ -82,6 +83,21 @@ def test_execution_timeline(robot, waypoints, two_step):
     # the grasp pose defaults to the palm pose of the pick waypoint
     pos, _ = jaxplan.frame_pose(robot, waypoints[PICK], "hand_palm_link")
     np.testing.assert_allclose(ex.palm_pick_pos[0], pos, atol=1e-12)
+
+
+@pytest.mark.parametrize("mode", execution.MODES)
+def test_motion_times_equal_the_executions_motion_time(robot, waypoints, mode):
+    """``motion_times`` (used to rank thousands of candidates) times the motion exactly as
+    ``build_executions`` does."""
+    batch = np.stack([waypoints, waypoints[::-1]])
+    ex = execution.build_executions(robot, batch, mode=mode, pick_waypoint=PICK)
+    times = execution.motion_times(robot, batch, mode=mode, pick_waypoint=PICK)
+    np.testing.assert_allclose(times, ex.motion_time, rtol=1e-12)
+    assert np.all(np.isfinite(times)) and np.all(ex.execution_time > times)
+    slow = execution.motion_times(
+        robot, batch, mode=mode, pick_waypoint=PICK, limits=TimingLimits.from_robot(robot, 0.5)
+    )
+    assert np.all(slow > times)  # half the limits: slower
 
 
 def test_one_step_grasps_on_the_move(robot, waypoints):
