@@ -3,7 +3,8 @@ choosing the fastest executable candidate gains over taking the lowest-cost seed
 
 Each task (``jaxplan.random_scene``: object pose on the table, shelf position) is planned in both
 modes with ``--seeds`` seeds (``--task-batch`` tasks per compiled call, ``plan_many``); the
-verified seeds (at most ``--candidates``, cheapest first) are timed and executed in MuJoCo
+verified seeds (at most ``--candidates``: the quickest by their timed motion, and the cheapest
+verified one besides) are timed and executed in MuJoCo
 (``jaxplan.rollout``) and judged. Per task and mode it records the fastest executable candidate's
 execution time and the lowest-cost verified seed's (and whether that one was executable).
 
@@ -27,6 +28,7 @@ from pathlib import Path
 
 import jax
 
+from jaxplan.execution import GRASP_SPEED, motion_times
 from jaxplan.planner import MODES, PlanConfig, plan_many
 from jaxplan.results import run_metadata, write_json_atomic
 from jaxplan.scenarios import random_scene
@@ -62,6 +64,25 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
+def unbounded_grasp_time(result) -> float | None:
+    """One-step: the returned plan's execution time had its timing no palm-speed bound at the
+    pick (what an instantaneous grasp on the move would allow): the bound on what a faster
+    grasp can save."""
+    if result.mode != "one-step" or result.execution_time_s is None:
+        return None
+    waypoints = result.waypoints[result.best][None]
+    times = [
+        float(motion_times(SCENE_ROBOT[0], waypoints, pick_waypoint=result.pick_waypoint,
+                           grasp_speed=speed)[0])
+        for speed in (GRASP_SPEED, float("inf"))
+    ]  # fmt: skip
+    return result.execution_time_s - times[0] + times[1]
+
+
+SCENE_ROBOT: list = []
+"""The robot of the tasks (set once in ``main``)."""
+
+
 def task_record(result) -> dict:
     """What one plan's simulated candidates say."""
     verdicts = result.simulated
@@ -78,6 +99,7 @@ def task_record(result) -> dict:
         "lowest_cost_executable": None if low_v is None else bool(low_v["executable"]),
         "lowest_cost_execution_time_s": None if low_v is None else low_v["execution_time_s"],
         "best_seed": result.best,
+        "execution_time_unbounded_grasp_s": unbounded_grasp_time(result),
         "planning_time_s": result.planning_time_s,
         "simulation_time_s": result.simulation_time_s,
         "reasons": sorted({r.split(" ")[0] for v in verdicts.values() for r in v["reasons"]}),
@@ -129,11 +151,18 @@ def summarise(tasks: dict[str, dict], modes: list[str]) -> dict:
         one = [t["one-step"]["execution_time_s"] for t in both]
         two = [t["two-step"]["execution_time_s"] for t in both]
         ratio_of_means = statistics.fmean(one) / statistics.fmean(two) if both else None
+        unbounded = [t["one-step"].get("execution_time_unbounded_grasp_s") for t in both]
+        bound = (
+            statistics.fmean(unbounded) / statistics.fmean(two)
+            if both and None not in unbounded
+            else None
+        )
         out["one_step_over_two_step"] = {
             "tasks_both_executable": len(both),
             "per_task_ratio": _stats(ratios),
             "ratio_of_means": ratio_of_means,
             "one_step_faster_tasks": sum(r < 1.0 for r in ratios),
+            "ratio_of_means_unbounded_grasp": bound,
             "goal": GOAL_RATIO,
             "goal_met": None if ratio_of_means is None else ratio_of_means <= GOAL_RATIO,
             "paper_ratio": PAPER_RATIO,
@@ -172,6 +201,12 @@ def main(argv=None) -> None:
                 "(execution_time_s) and the lowest-cost verified seed's; None where no candidate "
                 "was executable (success false).",
                 "one_step_over_two_step compares the modes on the tasks where both succeeded.",
+                "execution_time_unbounded_grasp_s (one-step): the returned plan's execution time "
+                "with its timing's palm-speed bound at the pick removed (the same path; not "
+                "simulated): what no faster grasp on the move can beat; "
+                "ratio_of_means_unbounded_grasp compares it with two-step.",
+                "two-step is the classical pipeline: the cheapest verified pick plan, then the "
+                "place planned from where it ends (jaxplan.planner).",
                 "planning_time_s is the batch's wall time to verified plans (the tasks of one "
                 "compiled call share it); simulation_time_s is per task.",
             ],
@@ -184,6 +219,7 @@ def main(argv=None) -> None:
     for lo in range(0, len(todo), args.task_batch):
         chunk = todo[lo : lo + args.task_batch]
         scenes = [random_scene(s) for s in chunk]
+        SCENE_ROBOT[:] = [scenes[0].robot]
         for mode in args.modes:
             plans = plan_many(scenes, mode=mode, num_seeds=args.seeds, key=chunk[0], config=config)
             for s, result in zip(chunk, plans, strict=True):
