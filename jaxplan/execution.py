@@ -57,15 +57,17 @@ object with the actuator's force limit (``forcerange`` 2.5 N m, about 23 N per p
 width, as the HSR's grasp-with-effort command does."""
 CLOSE_TIME_S = 0.5
 """Time the gripper needs to close on an object from open and build up its grip [s] (the
-two-step dwell at the pick). Measured in MuJoCo: the pads reach a 0.08 m object about 0.3 s after
-the command and the grip force saturates within 0.1 s more."""
+two-step dwell at the pick). On the default scene's pick in MuJoCo both pads touch the object
+0.22 s after the command and the gripper motor has stopped (the grip is built) at 0.43 s
+(``tests/test_rollout.py::test_gripper_closes_and_grips_within_the_two_step_dwell`` checks that
+both happen within this time)."""
 OPEN_TIME_S = 0.4
 """Time the gripper needs to open off a held object [s]: the robot holds still at the place."""
 SETTLE_TIME_S = 0.6
 """Extra simulated time after the place is complete, to check that the object is at rest [s]."""
 GRASP_SPEED = 0.005
-"""Default one-step bound on the palm speed at the pick [m/s]. The gripper needs about 0.3 s to
-close, and the timing bounds the speed at the pick waypoint only, so the palm keeps accelerating
+"""Default one-step bound on the palm speed at the pick [m/s]. The gripper needs about 0.4 s to
+close and grip (``CLOSE_TIME_S``), and the timing bounds the speed at the pick waypoint only, so the palm keeps accelerating
 while the pads close: on the default scene 0.005 m/s holds the object and an unbounded grasp
 pushes it (``tests/test_rollout.py::test_grasp_too_fast_to_hold_fails_and_is_not_selected``)."""
 

@@ -100,6 +100,39 @@ def test_motion_times_equal_the_executions_motion_time(robot, waypoints, mode):
     assert np.all(slow > times)  # half the limits: slower
 
 
+def test_gripper_closes_and_grips_within_the_two_step_dwell(robot, sim, waypoints):
+    """MuJoCo as the oracle of ``CLOSE_TIME_S``: the robot held at the pick configuration, the
+    gripper commanded closed; both pads touch the object, and the pads have stopped (the grip
+    is built), before the dwell is over."""
+    model = sim.model
+    data = mujoco.MjData(model)
+    mujoco.mj_copyData(data, model, sim.start_data)
+    adr = robot.qpos_addresses(model)
+    joints = np.asarray(jaxplan.joint_values(robot, waypoints[PICK]))
+    data.qpos[adr] = joints
+    data.qvel[:] = 0.0
+    data.ctrl[:] = sim.ctrl_start
+    data.ctrl[sim.act_q] = waypoints[PICK]
+    data.ctrl[sim.act_gripper] = execution.GRIPPER_CLOSED
+    pads = [b for b in sim.hand_bodies if "finger" in model.body(b).name]
+    assert len(pads) >= 2
+    hand_dof = model.jnt_dofadr[model.joint("hand_motor_joint").id]
+    touched: dict[int, float] = {}
+    still_from = None
+    for _ in range(round(1.0 / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+        for c in data.contact[: data.ncon]:
+            bodies = {model.geom_bodyid[c.geom1], model.geom_bodyid[c.geom2]}
+            if sim.obj in bodies:
+                for b in bodies & set(pads):
+                    touched.setdefault(b, data.time)
+        moving = abs(data.qvel[hand_dof]) > 0.05
+        still_from = None if moving else (still_from if still_from is not None else data.time)
+    assert len(touched) == len(pads), "a pad never touched the object"
+    assert max(touched.values()) < execution.CLOSE_TIME_S
+    assert still_from is not None and still_from < execution.CLOSE_TIME_S
+
+
 def test_one_step_grasps_on_the_move(robot, waypoints):
     ex = execution.build_executions(
         robot, waypoints, mode="one-step", pick_waypoint=PICK, grasp_speed=0.05
