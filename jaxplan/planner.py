@@ -60,7 +60,8 @@ class PlanConfig:
     two_step_waypoints: int = 5
     """Two-step: waypoints of each of the two plans."""
     interp_points: int = 5
-    """Collision check points between consecutive waypoints (besides the waypoints)."""
+    """Collision check points between consecutive waypoints (besides the waypoints); 5 from
+    ``jaxplan sweep interp`` (``results/sweep_interp_cpu``: 2 loses a task, 8 gains none)."""
     pre_poses: bool = True
     """Constrain the waypoints before the pick and the place to the pre-grasp and pre-place
     poses (``jaxplan.grasps``), so the hand closes in on the object, and carries it into the
@@ -551,7 +552,9 @@ def plan(
 ) -> Plan:
     """Plan a pick-and-place for ``num_seeds`` seeds and return every seed's result (seeds
     sharded over ``mesh``, default every local device). ``task`` replaces the scene's own
-    task (e.g. ``perceived_task(scene)``: plan on what the robot sees, verify on the truth)."""
+    task (e.g. ``perceived_task(scene)``: plan on what the robot sees, verify on the truth).
+    The default 16 seeds is the fewest with the best success rate in ``jaxplan sweep seeds``
+    (``results/sweep_seeds_gpu``); on a GPU up to about 1,024 take no longer."""
     return plan_many(
         [scene], mode=mode, num_seeds=num_seeds, key=key, config=config, mesh=mesh, tasks=[task]
     )[0]
