@@ -291,15 +291,15 @@ def build_executions(
         knots_per_segment: spline knots per planned segment (``jaxplan.timing.path_knots``):
             1 is the spline through the waypoints alone; 2 adds the segments' midpoints.
     """
-    w, timing = _time(
-        robot, waypoints, mode, pick_waypoint, place_waypoint, limits, grasp_speed, dwell_s,
-        points_per_segment, knots_per_segment,
-    )  # fmt: skip
     for name, value in (("open_s", open_s), ("settle_s", settle_s)):
         if not value >= 0:
             raise ConfigurationError(f"{name} must be >= 0 s; got {value}")
     if not rate > 0:
         raise ConfigurationError(f"rate must be positive [Hz]; got {rate}")
+    w, timing = _time(
+        robot, waypoints, mode, pick_waypoint, place_waypoint, limits, grasp_speed, dwell_s,
+        points_per_segment, knots_per_segment,
+    )  # fmt: skip
     batch, p = w.shape[0], pick_waypoint
     ok, t_pick, motion = timing.ok, timing.t_pick, timing.motion
     pick_until, place_from, dwell = timing.pick_until, timing.place_from, timing.dwell

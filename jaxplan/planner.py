@@ -76,14 +76,16 @@ class PlanConfig:
     noise: tuple[float, ...] = (0.03, 0.03, 0.1, 0.03, 0.1, 0.1, 0.1, 0.1)
     """Std of the Gaussian noise added to seed waypoints, per joint [m, rad]."""
     verify_candidates: int = 16
-    """At most this many converged seeds (cheapest first) are checked in MuJoCo."""
+    """Converged seeds checked in MuJoCo: the cheapest, at most this many, until one passes;
+    with ``simulate`` also the quickest (by timed motion), at most this many; two-step also
+    checks at most this many pick plans on their own."""
     simulate: bool = True
     """Time-parameterise and simulate the verified seeds (``jaxplan.rollout``) and return the
     fastest executable one; False: return the cheapest verified seed, unsimulated (faster; its
     timed execution is then unchecked)."""
     simulate_candidates: int = 8
-    """At most this many verified seeds are simulated: the quickest by their timed motion
-    (``execution.motion_times``), and the cheapest verified seed besides."""
+    """Verified seeds simulated: the quickest by their timed motion (``execution.motion_times``),
+    at most this many, plus the cheapest verified seed if it is not among them."""
     backend: str | None = None
     """Rollout backend: ``c`` (``mujoco.rollout``) or ``mjx``; default: ``mjx`` on a GPU."""
     solver: SolverConfig = dataclasses.field(default_factory=lambda: TRAJECTORY_SOLVER)
@@ -131,7 +133,8 @@ class Plan:
     """The timed executions of the simulated seeds (``execution.Execution``), in the order of
     ``simulated``; None without simulation."""
     lowest_cost: int | None = None
-    """The cheapest verified seed (what taking the lowest cost would return)."""
+    """What taking the lowest cost would return: the first of the ``verify_candidates``
+    cheapest converged seeds that passes verification (None if none does)."""
 
     @property
     def success(self) -> bool:
@@ -479,7 +482,9 @@ def plan_many(
         firsts = _solve_stacked(robot, batches, [p.seeds for p in preps], config.solver, mesh)
         # the classical two-step: the pick plan is chosen on its own (the cheapest one that
         # MuJoCo verifies), then every seed plans the place from where it ends
-        chosen = [_choose_pick_plan(p, first, T2) for p, first in zip(preps, firsts, strict=True)]
+        choices = [_choose_pick_plan(p, f, T2) for p, f in zip(preps, firsts, strict=True)]
+        chosen = [c for c, _ in choices]
+        pick_verified = [ok for _, ok in choices]
         batches2, seeds2 = [], []
         for p, first, c in zip(preps, firsts, chosen, strict=True):
             g = int(p.grasp_of_seed[c])
@@ -518,27 +523,32 @@ def plan_many(
                 min_clearance=jnp.minimum(first.min_clearance, second.min_clearance),
             )
             outcomes.append((waypoints, fields, T2, 2 * T2))
+    if mode == "one-step":
+        pick_verified = [True] * len(preps)
     return [
-        _finish(p, waypoints, fields, pick_wp, place_wp)
-        for p, (waypoints, fields, pick_wp, place_wp) in zip(preps, outcomes, strict=True)
+        _finish(p, waypoints, fields, pick_wp, place_wp, verify)
+        for p, (waypoints, fields, pick_wp, place_wp), verify in zip(
+            preps, outcomes, pick_verified, strict=True
+        )
     ]
 
 
-def _choose_pick_plan(p: _Prepared, first, T2: int) -> int:
+def _choose_pick_plan(p: _Prepared, first, T2: int) -> tuple[int, bool]:
     """Two-step: the seed whose pick plan is executed, chosen as a pick planner on its own
-    would: the cheapest converged pick plan that MuJoCo verifies (else the cheapest one, whose
-    whole trajectory then fails verification)."""
+    would: the cheapest converged pick plan that MuJoCo verifies (at most
+    ``verify_candidates`` are checked), and whether one did; else the cheapest pick plan,
+    converged ones first (the plan then fails: no pick plan to execute)."""
     status, cost = np.asarray(first.status), np.asarray(first.cost)
     converged = status == Status.CONVERGED
-    order = np.argsort(np.where(converged, cost, np.inf), kind="stable")
+    order = np.lexsort((cost, ~converged))
     real = p.task.truth or p.task
     q0 = np.asarray(p.scene.q_start)[None]
     for s in order[converged[order]][: p.config.verify_candidates]:
         waypoints = np.concatenate([q0, np.asarray(first.waypoints[s])])
         grasp = p.task.grasps[p.grasp_of_seed[s]]
         if verify_trajectory(real, waypoints, T2, None, grasp)["ok"]:
-            return int(s)
-    return int(order[0])
+            return int(s), True
+    return int(order[0]), False
 
 
 def plan(
@@ -560,10 +570,13 @@ def plan(
     )[0]
 
 
-def _finish(p: _Prepared, waypoints, fields, pick_wp: int, place_wp: int) -> Plan:
+def _finish(
+    p: _Prepared, waypoints, fields, pick_wp: int, place_wp: int, verify: bool = True
+) -> Plan:
     """Verify converged seeds and assemble the Plan: the cheapest verified seed; with
     ``simulate`` also the quickest ones (by their timed motion) until ``simulate_candidates``
-    pass, all of which are simulated."""
+    pass, all of which are simulated. ``verify=False`` (a two-step whose pick plans all failed
+    verification) checks none: the plan fails."""
     status = np.asarray(fields.status)
     cost = np.asarray(fields.cost)
     verified: dict[int, dict] = {}
@@ -571,7 +584,7 @@ def _finish(p: _Prepared, waypoints, fields, pick_wp: int, place_wp: int) -> Pla
     order = [
         int(s)
         for s in np.argsort(np.where(status == Status.CONVERGED, cost, np.inf))
-        if status[s] == Status.CONVERGED
+        if status[s] == Status.CONVERGED and verify
     ]
     real = p.task.truth or p.task
 
@@ -590,9 +603,15 @@ def _finish(p: _Prepared, waypoints, fields, pick_wp: int, place_wp: int) -> Pla
         # converged
         from .execution import motion_times
 
+        finite = np.all(np.isfinite(waypoints), axis=(1, 2))  # a diverged seed stays out
         times = motion_times(
-            p.scene.robot, waypoints, mode=p.mode, pick_waypoint=pick_wp, place_waypoint=place_wp
+            p.scene.robot,
+            np.where(finite[:, None, None], waypoints, waypoints[:, :1]),
+            mode=p.mode,
+            pick_waypoint=pick_wp,
+            place_waypoint=place_wp,
         )
+        times = np.where(finite, times, np.inf)
         converged = set(order)
         by_time = [int(s) for s in np.argsort(times, kind="stable") if s in converged]
         for s in by_time[: p.config.verify_candidates]:

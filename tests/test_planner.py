@@ -70,6 +70,35 @@ def test_two_step_executes_the_cheapest_verified_pick_plan_then_plans_the_place(
     assert not np.allclose(planned.waypoints[0, -3:-1], planned.waypoints[1, -3:-1])
 
 
+def test_two_step_chooses_the_cheapest_pick_plan_that_verifies(scene):
+    """``_choose_pick_plan`` against MuJoCo: its pick plan converged and verifies on its own,
+    and every cheaper converged pick plan fails verification."""
+    config = planner.PlanConfig()
+    p = planner._prepare(scene, "two-step", SEEDS, 0, config, None, None)
+    batch = planner._select([pr["pick"] for pr in p.problems], p.grasp_of_seed)
+    first = planner._solve_stacked(scene.robot, [batch], [p.seeds], config.solver, None)[0]
+    T2 = config.two_step_waypoints
+    chosen, ok = planner._choose_pick_plan(p, first, T2)
+    status, cost = np.asarray(first.status), np.asarray(first.cost)
+    task, q0 = resolve_task(scene), scene.q_start[None]
+
+    def verifies(s):
+        w = np.concatenate([q0, np.asarray(first.waypoints[s])])
+        return verify_trajectory(task, w, T2, None, p.task.grasps[p.grasp_of_seed[s]])["ok"]
+
+    assert ok and status[chosen] == planner.Status.CONVERGED and verifies(chosen)
+    cheaper = [s for s in range(SEEDS) if status[s] == planner.Status.CONVERGED
+               and cost[s] < cost[chosen]]  # fmt: skip
+    assert not any(verifies(s) for s in cheaper)
+
+
+def test_two_step_without_a_verified_pick_plan_fails_honestly(scene, monkeypatch):
+    """No pick plan verified: nothing is verified or simulated, and the plan is no success."""
+    monkeypatch.setattr(planner, "_choose_pick_plan", lambda p, first, T2: (0, False))
+    result = plan(scene, mode="two-step", num_seeds=SEEDS, key=0)
+    assert not result.success and not result.verified and not result.simulated
+
+
 def test_select_equals_stacking_one_problem_per_seed(scene):
     """``_select`` (stack the grasps' problems once, then gather) builds the same batch as
     stacking one copy per seed."""
