@@ -96,7 +96,7 @@ Planner = Callable[..., Any]
 
 def results_dir(name_or_dir: str | os.PathLike, root: str | os.PathLike = RESULTS_ROOT) -> Path:
     """The results folder: ``root/<name>`` for a bare name (no path separator), else the path
-    itself (``results/x``, ``/tmp/x``, a ``Path``)."""
+    itself (``results/x``, ``/data/runs/x``, a ``Path``)."""
     if isinstance(name_or_dir, os.PathLike):
         return Path(name_or_dir)
     if not isinstance(name_or_dir, str) or not name_or_dir.strip():
