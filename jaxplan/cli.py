@@ -96,9 +96,9 @@ def trajectory_record(result) -> dict | None:
     """The returned seed's timed trajectory at the control rate (the planning joints in
     ``joint_names`` order), the gripper command timeline and a ROS JointTrajectory-shaped
     export; None if it was not simulated."""
-    if result.best is None or result.best not in result.simulated:
+    ex = result.best_execution
+    if ex is None:
         return None
-    ex = result.execution[list(result.simulated).index(result.best)]
     dt = 1.0 / ex.rate
     end = int(np.asarray(ex.end_tick)[0]) + 1
     q = np.asarray(ex.q_ref[0])[:end]

@@ -57,19 +57,18 @@ object with the actuator's force limit (``forcerange`` 2.5 N m, about 23 N per p
 width, as the HSR's grasp-with-effort command does."""
 CLOSE_TIME_S = 0.5
 """Time the gripper needs to close on an object from open and build up its grip [s] (the
-two-step dwell at the pick). On the default scene's pick in MuJoCo both pads touch the object
-0.22 s after the command and the gripper motor has stopped (the grip is built) at 0.43 s
-(``tests/test_rollout.py::test_gripper_closes_and_grips_within_the_two_step_dwell`` checks that
-both happen within this time)."""
+two-step dwell at the pick): on the default scene's pick both pads touch the object and the
+gripper motor has stopped (the grip is built) within it, in MuJoCo
+(``tests/test_rollout.py::test_gripper_closes_and_grips_within_the_two_step_dwell``)."""
 OPEN_TIME_S = 0.4
 """Time the gripper needs to open off a held object [s]: the robot holds still at the place."""
 SETTLE_TIME_S = 0.6
 """Extra simulated time after the place is complete, to check that the object is at rest [s]."""
 GRASP_SPEED = 0.005
-"""Default one-step bound on the palm speed at the pick [m/s]. The gripper needs about 0.4 s to
-close and grip (``CLOSE_TIME_S``), and the timing bounds the speed at the pick waypoint only, so the palm keeps accelerating
-while the pads close: on the default scene 0.005 m/s holds the object and an unbounded grasp
-pushes it (``tests/test_rollout.py::test_grasp_too_fast_to_hold_fails_and_is_not_selected``)."""
+"""Default one-step bound on the palm speed at the pick [m/s]. The gripper needs up to
+``CLOSE_TIME_S`` to close and grip, and the timing bounds the speed at the pick waypoint only,
+so the palm keeps accelerating while the pads close: on the default scene 0.005 m/s holds the
+object and an unbounded grasp pushes it (``tests/test_rollout.py::test_grasp_too_fast_to_hold_fails_and_is_not_selected``)."""
 
 
 @jax.tree_util.register_dataclass
@@ -155,9 +154,11 @@ class _Timing:
     place_from: np.ndarray
     dwell: np.ndarray
     timed: object = None
+    """One-step: the timed path."""
     first: object = None
+    """Two-step: the timed pick plan (it ends at ``t_pick``)."""
     second: object = None
-    d1: np.ndarray | None = None
+    """Two-step: the timed place plan (it starts at ``t_pick + dwell``)."""
 
 
 def _time(
@@ -224,7 +225,6 @@ def _time(
         dwell=dwell,
         first=first,
         second=second,
-        d1=d1,
     )
 
 
@@ -301,12 +301,9 @@ def build_executions(
         points_per_segment, knots_per_segment,
     )  # fmt: skip
     batch, p = w.shape[0], pick_waypoint
-    ok, t_pick, motion = timing.ok, timing.t_pick, timing.motion
-    pick_until, place_from, dwell = timing.pick_until, timing.place_from, timing.dwell
-    timed, first, second, d1 = timing.timed, timing.first, timing.second, timing.d1
-    finite = ok & np.isfinite(motion)
-    motion = np.where(finite, motion, 0.0)
-    close_tick = np.ceil(np.where(finite, t_pick, 0.0) * rate - 1e-9).astype(np.int64)
+    finite = timing.ok & np.isfinite(timing.motion)
+    motion = np.where(finite, timing.motion, 0.0)
+    close_tick = np.ceil(np.where(finite, timing.t_pick, 0.0) * rate - 1e-9).astype(np.int64)
     release_tick = np.ceil(motion * rate - 1e-9).astype(np.int64)
     open_ticks = int(np.ceil(open_s * rate - 1e-9))
     end_tick = release_tick + open_ticks
@@ -319,12 +316,12 @@ def build_executions(
 
     tt = np.broadcast_to(t, (batch, num_ticks))
     if mode == "one-step":
-        q, qd, _ = evaluate_trajectory(timed, tt)
+        q, qd, _ = evaluate_trajectory(timing.timed, tt)
         q, qd = np.asarray(q), np.asarray(qd)
     else:
-        q1, qd1, _ = (np.asarray(x) for x in evaluate_trajectory(first, tt))
-        t2 = tt - (d1 + dwell)[:, None]
-        q2, qd2, _ = (np.asarray(x) for x in evaluate_trajectory(second, t2))
+        q1, qd1, _ = (np.asarray(x) for x in evaluate_trajectory(timing.first, tt))
+        t2 = tt - (timing.t_pick + timing.dwell)[:, None]
+        q2, qd2, _ = (np.asarray(x) for x in evaluate_trajectory(timing.second, t2))
         in_first = (t2 < 0)[..., None]
         q, qd = np.where(in_first, q1, q2), np.where(in_first, qd1, qd2)
     # a failed timing holds the start
@@ -350,8 +347,8 @@ def build_executions(
         close_tick=close_tick,
         release_tick=release_tick,
         end_tick=end_tick,
-        pick_support_until=np.where(finite, pick_until, 0.0),
-        place_support_from=np.where(finite, place_from, 0.0),
+        pick_support_until=np.where(finite, timing.pick_until, 0.0),
+        place_support_from=np.where(finite, timing.place_from, 0.0),
         palm_pick_pos=np.array(pos),
         palm_pick_rot=np.array(rot),
         motion_time=motion,

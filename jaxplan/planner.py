@@ -160,6 +160,14 @@ class Plan:
         verdict = self.simulated.get(self.best) if self.best is not None else None
         return None if verdict is None else float(verdict["execution_time_s"])
 
+    @property
+    def best_execution(self):
+        """The returned seed's timed execution (``execution.Execution`` of one candidate), or
+        None if it was not simulated."""
+        if self.best is None or self.best not in self.simulated:
+            return None
+        return self.execution[list(self.simulated).index(self.best)]
+
 
 # --------------------------------------------------------------------------- the task
 
@@ -466,6 +474,7 @@ def plan_many(
         _prepare(sc, mode, num_seeds, key, config, mesh, task)
         for sc, task in zip(scenes, tasks, strict=True)
     ]
+    pick_verified = [True] * len(preps)  # two-step: whether a pick plan passed on its own
     if mode == "one-step":
         batches = [_select([pr["one-step"] for pr in p.problems], p.grasp_of_seed) for p in preps]
         results = _solve_stacked(robot, batches, [p.seeds for p in preps], config.solver, mesh)
@@ -523,8 +532,6 @@ def plan_many(
                 min_clearance=jnp.minimum(first.min_clearance, second.min_clearance),
             )
             outcomes.append((waypoints, fields, T2, 2 * T2))
-    if mode == "one-step":
-        pick_verified = [True] * len(preps)
     return [
         _finish(p, waypoints, fields, pick_wp, place_wp, verify)
         for p, (waypoints, fields, pick_wp, place_wp), verify in zip(
@@ -564,7 +571,8 @@ def plan(
     sharded over ``mesh``, default every local device). ``task`` replaces the scene's own
     task (e.g. ``perceived_task(scene)``: plan on what the robot sees, verify on the truth).
     The default 16 seeds is the fewest with the best success rate in ``jaxplan sweep seeds``
-    (``results/sweep_seeds_gpu``); on a GPU up to about 1,024 take no longer."""
+    (``results/sweep_seeds_gpu``); on that GPU 256 took no longer and 1,024 about a third
+    longer."""
     return plan_many(
         [scene], mode=mode, num_seeds=num_seeds, key=key, config=config, mesh=mesh, tasks=[task]
     )[0]
@@ -581,11 +589,15 @@ def _finish(
     cost = np.asarray(fields.cost)
     verified: dict[int, dict] = {}
     best = None
-    order = [
-        int(s)
-        for s in np.argsort(np.where(status == Status.CONVERGED, cost, np.inf))
-        if status[s] == Status.CONVERGED and verify
-    ]
+    order = (
+        [
+            int(s)
+            for s in np.argsort(np.where(status == Status.CONVERGED, cost, np.inf))
+            if status[s] == Status.CONVERGED
+        ]
+        if verify
+        else []
+    )
     real = p.task.truth or p.task
 
     def passes(s: int) -> bool:

@@ -221,14 +221,9 @@ def path_knots(
     """The waypoints with ``knots_per_segment - 1`` evenly spaced points of the straight line
     between consecutive waypoints inserted: waypoint ``i`` becomes knot ``i * knots_per_segment``.
     A spline through them follows the planned (checked) straight segments more closely."""
-    if isinstance(knots_per_segment, bool) or not isinstance(knots_per_segment, int):
-        raise ConfigurationError(
-            f"knots_per_segment must be an integer >= 1; got {knots_per_segment!r}"
-        )
-    if knots_per_segment < 1:
-        raise ConfigurationError(
-            f"knots_per_segment must be an integer >= 1; got {knots_per_segment}"
-        )
+    count = knots_per_segment
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ConfigurationError(f"knots_per_segment must be an integer >= 1; got {count!r}")
     w = _check_waypoints(waypoints, None)
     if knots_per_segment == 1:
         return w

@@ -108,6 +108,14 @@ def parse_args() -> argparse.Namespace:
 # --- JAX ------------------------------------------------------------------------------------
 
 
+def _over_batch(one, qs, chunk: int):
+    """``one`` over every configuration in ``qs``: vmap, or ``lax.map`` in chunks of ``chunk``
+    configurations for larger batches."""
+    if qs.shape[0] <= chunk:
+        return jax.vmap(one)(qs)
+    return jax.lax.map(one, qs, batch_size=chunk)
+
+
 @functools.partial(jax.jit, static_argnames=("residual", "jacobian", "chunk"))
 def batched_residual(robot, qs, obstacles, carried, margin, *, residual, jacobian, chunk):
     """The residual (and, with ``jacobian``, its Jacobian w.r.t. q) of every configuration in
@@ -123,9 +131,7 @@ def batched_residual(robot, qs, obstacles, carried, margin, *, residual, jacobia
         jac, res = jax.jacfwd(lambda qq: (r(qq), r(qq)), has_aux=True)(q)
         return res, jac
 
-    if qs.shape[0] <= chunk:
-        return jax.vmap(one)(qs)
-    return jax.lax.map(one, qs, batch_size=chunk)
+    return _over_batch(one, qs, chunk)
 
 
 @functools.partial(jax.jit, static_argnames=("jacobian", "chunk"))
@@ -137,9 +143,7 @@ def batched_solver_rows(robot, qs, problem, check_point, *, jacobian, chunk):
             return collision_rows_and_jacobian_at(robot, problem, q, check_point)
         return collision_rows_at(robot, problem, q, check_point)
 
-    if qs.shape[0] <= chunk:
-        return jax.vmap(one)(qs)
-    return jax.lax.map(one, qs, batch_size=chunk)
+    return _over_batch(one, qs, chunk)
 
 
 def solver_problem(scene):

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import jax
 
-from jaxplan.execution import GRASP_SPEED, motion_times
+from jaxplan.execution import motion_times
 from jaxplan.planner import MODES, PlanConfig, plan_many
 from jaxplan.results import run_metadata, write_json_atomic
 from jaxplan.scenarios import random_scene
@@ -64,26 +64,22 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
-def unbounded_grasp_time(result) -> float | None:
+def unbounded_grasp_time(result, robot) -> float | None:
     """One-step: the returned plan's execution time had its timing no palm-speed bound at the
     pick (what an instantaneous grasp on the move would allow): the bound on what a faster
-    grasp can save."""
-    if result.mode != "one-step" or result.execution_time_s is None:
+    grasp can save. The unbounded motion time replaces the executed one (unrounded, so good to
+    a control tick)."""
+    ex = result.best_execution
+    if result.mode != "one-step" or ex is None:
         return None
     waypoints = result.waypoints[result.best][None]
-    times = [
-        float(motion_times(SCENE_ROBOT[0], waypoints, pick_waypoint=result.pick_waypoint,
-                           grasp_speed=speed)[0])
-        for speed in (GRASP_SPEED, float("inf"))
-    ]  # fmt: skip
-    return result.execution_time_s - times[0] + times[1]
+    unbounded = motion_times(
+        robot, waypoints, pick_waypoint=result.pick_waypoint, grasp_speed=float("inf")
+    )[0]
+    return result.execution_time_s - float(ex.motion_time[0]) + float(unbounded)
 
 
-SCENE_ROBOT: list = []
-"""The robot of the tasks (set once in ``main``)."""
-
-
-def task_record(result) -> dict:
+def task_record(result, robot) -> dict:
     """What one plan's simulated candidates say."""
     verdicts = result.simulated
     executable = {s: v for s, v in verdicts.items() if v["executable"]}
@@ -99,7 +95,7 @@ def task_record(result) -> dict:
         "lowest_cost_executable": None if low_v is None else bool(low_v["executable"]),
         "lowest_cost_execution_time_s": None if low_v is None else low_v["execution_time_s"],
         "best_seed": result.best,
-        "execution_time_unbounded_grasp_s": unbounded_grasp_time(result),
+        "execution_time_unbounded_grasp_s": unbounded_grasp_time(result, robot),
         "planning_time_s": result.planning_time_s,
         "simulation_time_s": result.simulation_time_s,
         "reasons": sorted({r.split(" ")[0] for v in verdicts.values() for r in v["reasons"]}),
@@ -219,11 +215,10 @@ def main(argv=None) -> None:
     for lo in range(0, len(todo), args.task_batch):
         chunk = todo[lo : lo + args.task_batch]
         scenes = [random_scene(s) for s in chunk]
-        SCENE_ROBOT[:] = [scenes[0].robot]
         for mode in args.modes:
             plans = plan_many(scenes, mode=mode, num_seeds=args.seeds, key=chunk[0], config=config)
             for s, result in zip(chunk, plans, strict=True):
-                tasks.setdefault(str(s), {})[mode] = task_record(result)
+                tasks.setdefault(str(s), {})[mode] = task_record(result, scenes[0].robot)
         save()
         done = len(todo[: lo + len(chunk)])
         print(f"{done}/{len(todo)} tasks ({time.perf_counter() - start:.0f} s)", file=sys.stderr)
