@@ -57,6 +57,8 @@ class PlanningProblem:
     jacobian_rows: int = _static()
     """Collision rows (the largest ones) whose Jacobian a Gauss-Newton step uses per check
     point."""
+    jacobian_pairs: int = _static()
+    """Sphere pairs (the deepest ones among those rows') whose hinges enter that Jacobian."""
 
     q_start: Float[Array, " N"]
     """Fixed start configuration [m, rad]."""
@@ -135,6 +137,7 @@ def build_problem(
     place_support: str | None = None,
     palm_frame: str = "hand_palm_link",
     jacobian_rows: int = 16,
+    jacobian_pairs: int = 32,
 ) -> PlanningProblem:
     """Assemble a problem on the host.
 
@@ -149,12 +152,16 @@ def build_problem(
             pick (first carried segment) and on the last segment and at the last waypoint.
         jacobian_rows: how many collision rows per check point (the largest) a Gauss-Newton
             step linearises; rows beyond them are still in the merit.
+        jacobian_pairs: how many sphere-pair hinges of those rows (the largest) enter their
+            Jacobian; the obstacle hinges of those rows always do.
     """
     frame_index(robot, palm_frame)
     if num_waypoints < 1:
         raise ConfigurationError(f"num_waypoints must be at least 1; got {num_waypoints}")
     if jacobian_rows < 1:
         raise ConfigurationError(f"jacobian_rows must be at least 1; got {jacobian_rows}")
+    if jacobian_pairs < 1:
+        raise ConfigurationError(f"jacobian_pairs must be at least 1; got {jacobian_pairs}")
     for t, _, _ in pose_targets:
         if not 1 <= t <= num_waypoints:
             raise ConfigurationError(f"pose waypoint {t} is outside 1..{num_waypoints}")
@@ -194,6 +201,7 @@ def build_problem(
         check_to=tuple(b for _, b, _ in points),
         palm_frame=palm_frame,
         jacobian_rows=int(jacobian_rows),
+        jacobian_pairs=int(jacobian_pairs),
         q_start=jnp.asarray(q_start),
         weights=jnp.asarray(weights),
         q_lower=robot.q_lower,
@@ -211,9 +219,35 @@ def build_problem(
     )
 
 
+def _balanced_owners(
+    pairs: list[tuple[int, int, bool]], num_spheres: int
+) -> list[list[tuple[int, bool]]]:
+    """Each pair listed under one of its two spheres, so that the longest list (the width of
+    the padded partner table, i.e. the pair work per check point) is short: greedily, then
+    pairs moved off the longest lists while that shortens them."""
+    lists: list[list[tuple[int, bool]]] = [[] for _ in range(num_spheres)]
+    for i, j, needs in pairs:
+        owner, other = (i, j) if len(lists[i]) <= len(lists[j]) else (j, i)
+        lists[owner].append((other, needs))
+    moved = True
+    while moved:
+        moved = False
+        width = max((len(x) for x in lists), default=0)
+        for s in range(num_spheres):
+            if len(lists[s]) < width:
+                continue
+            for k, (other, needs) in enumerate(lists[s]):
+                if len(lists[other]) + 1 < width:
+                    lists[other].append((s, needs))
+                    del lists[s][k]
+                    moved = True
+                    break
+    return lists
+
+
 def _sphere_tables(robot: Robot, carried: SphereSet | None, palm_frame: str) -> dict:
     """The robot's and the carried object's spheres, and every checked pair as a padded partner
-    table (a pair is listed once, under whichever sphere has fewer partners so far)."""
+    table (a pair is listed once, under one of its spheres, see ``_balanced_owners``)."""
     body = np.asarray(robot.sphere_body)
     num_robot = len(body)
     local = np.asarray(robot.sphere_center)
@@ -233,10 +267,7 @@ def _sphere_tables(robot: Robot, carried: SphereSet | None, palm_frame: str) -> 
         pairs += [
             (s, num_robot + o, True) for o in range(k) for s in range(num_robot) if not hand[s]
         ]
-    lists: list[list[tuple[int, bool]]] = [[] for _ in range(len(body))]
-    for i, j, needs in pairs:
-        owner, other = (i, j) if len(lists[i]) <= len(lists[j]) else (j, i)
-        lists[owner].append((other, needs))
+    lists = _balanced_owners(pairs, len(body))
     width = max(1, max(len(x) for x in lists))
     partner = np.zeros((len(body), width), np.int32)
     valid = np.zeros((len(body), width), bool)
@@ -321,33 +352,95 @@ def pose_residual(robot: Robot, problem: PlanningProblem, Q: Array) -> Float[Arr
 
 def _sphere_centres(robot: Robot, problem: PlanningProblem, q: Array) -> Array:
     """World centres of the robot's spheres followed by the carried object's, (S+K, 3)."""
-    pos, rot = _fk_one(robot, q, robot.aux_default)
-    body = problem.sphere_body
-    return pos[body] + jnp.einsum("sij,sj->si", rot[body], problem.sphere_local)
+    return _centres_on_bodies(problem, *_fk_one(robot, q, robot.aux_default))
+
+
+def _centres_on_bodies(problem: PlanningProblem, pos: Array, rot: Array) -> Array:
+    """Sphere centres from the bodies' world poses, (S+K, 3)."""
+    body, local = problem.sphere_body, problem.sphere_local
+    rot_s = rot[body]
+    # R @ c written out: an einsum over 3x3 blocks is a batched dot, which XLA:CPU neither
+    # fuses nor vectorises well; three multiply-adds fuse with their neighbours
+    offset = rot_s[..., 0] * local[:, None, 0] + rot_s[..., 1] * local[:, None, 1]
+    return pos[body] + offset + rot_s[..., 2] * local[:, None, 2]
+
+
+def _body_jacobians(robot: Robot, q: Array) -> tuple[Array, Array, Array, Array]:
+    """Bodies' world positions (B, 3) and rotations (B, 3, 3), and the Jacobians of their
+    origins' positions (B, 3, N) and of their angular velocities (B, 3, N): a point p fixed
+    to body b moves with ``dp/dq = jv[b] + jw[b] x (p - pos[b])``."""
+
+    def fk(x):
+        poses = _fk_one(robot, x, robot.aux_default)
+        return poses, poses
+
+    (dpos, drot), (pos, rot) = jax.jacfwd(fk, has_aux=True)(q)
+
+    # the angular velocity per unit q_n is the vector of the skew matrix dR/dq_n R^T
+    def entry(i, j):  # (dR/dq_n R^T)[i, j], (B, N)
+        return sum(drot[:, i, k] * rot[:, j, k, None] for k in range(3))
+
+    jw = 0.5 * jnp.stack(
+        [entry(2, 1) - entry(1, 2), entry(0, 2) - entry(2, 0), entry(1, 0) - entry(0, 1)], axis=1
+    )
+    return pos, rot, dpos, jw
+
+
+def _dot3(a: list, b: list):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a: list, b: list) -> list:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _generalised_force(force: Array, point: Array, body: Array, pos, jv, jw) -> Array:
+    """``force . dpoint/dq`` (..., N) for each force (..., 3) acting at a point (..., 3) fixed
+    to a body (...,): the force's virtual work, from the body's linear and angular Jacobians
+    and the moment about its origin, written out coordinate by coordinate (no per-point
+    Jacobians gathered, no batched dots)."""
+    f = [force[..., i] for i in range(3)]
+    lever = [point[..., i] - pos[body, i] for i in range(3)]
+    moment = _cross(lever, f)
+    jv_b, jw_b = jv[body], jw[body]  # (..., 3, N)
+    return sum(f[i][..., None] * jv_b[..., i, :] + moment[i][..., None] * jw_b[..., i, :]
+               for i in range(3))  # fmt: skip
 
 
 def _box_distance_and_gradient(points: Array, obstacles) -> tuple[Array, Array]:
     """Signed distance (P, O) from points (P, 3) to every obstacle and its gradient w.r.t. the
-    point (P, O, 3), in closed form (rounded boxes; planes)."""
-    rel = points[:, None, :] - obstacles.center[None]
-    local = jnp.einsum("oji,poj->poi", obstacles.rot, rel)
-    sign = jnp.where(local >= 0, 1.0, -1.0)
-    q = jnp.abs(local) - obstacles.half[None]
-    outside = jnp.maximum(q, 0.0)
-    norm_out = jnp.sqrt(jnp.sum(outside**2, axis=-1))
+    point (P, O, 3), in closed form (rounded boxes; planes). Written coordinate by coordinate
+    on (P, O) arrays, so that XLA fuses it into a few elementwise loops."""
+    rot, half = obstacles.rot[None], obstacles.half[None]  # (1, O, 3, 3), (1, O, 3)
+    rel = [points[:, None, i] - obstacles.center[None, :, i] for i in range(3)]
+
+    local = [_dot3(rel, [rot[..., j, i] for j in range(3)]) for i in range(3)]  # R^T rel
+    q = [jnp.abs(local[i]) - half[..., i] for i in range(3)]
+    outside = [jnp.maximum(x, 0.0) for x in q]
+    norm_out = jnp.sqrt(_dot3(outside, outside))
     is_out = norm_out > 0
-    inside = jnp.minimum(jnp.max(q, axis=-1), 0.0)
-    d_box = norm_out + inside - obstacles.radius[None]
-    grad_out = outside / jnp.where(is_out, norm_out, 1.0)[..., None]
-    grad_in = jax.nn.one_hot(jnp.argmax(q, axis=-1), 3, dtype=points.dtype)
-    grad_local = sign * jnp.where(is_out[..., None], grad_out, grad_in)
-    grad_box = jnp.einsum("oij,poj->poi", obstacles.rot, grad_local)
-    normal = obstacles.rot[:, :, 2]
-    d_plane = jnp.einsum("poi,oi->po", rel, normal)
+    q_max = jnp.maximum(jnp.maximum(q[0], q[1]), q[2])
+    d_box = norm_out + jnp.minimum(q_max, 0.0) - obstacles.radius[None]
+    # inside: the gradient is the outward normal of the nearest face (argmax of q, first wins)
+    nearest = [
+        (q[0] >= q[1]) & (q[0] >= q[2]),
+        (q[1] > q[0]) & (q[1] >= q[2]),
+        (q[2] > q[0]) & (q[2] > q[1]),
+    ]
+    inv_out = 1.0 / jnp.where(is_out, norm_out, 1.0)
+    grad_local = [
+        jnp.where(local[i] >= 0, 1.0, -1.0)
+        * jnp.where(is_out, outside[i] * inv_out, nearest[i].astype(points.dtype))
+        for i in range(3)
+    ]
+    normal = [rot[..., i, 2] for i in range(3)]  # planes: the third column
     plane = obstacles.is_plane[None]
-    d = jnp.where(plane, d_plane, d_box)
-    g = jnp.where(plane[..., None], jnp.broadcast_to(normal[None], grad_box.shape), grad_box)
-    return d, g
+    d = jnp.where(plane, _dot3(rel, normal), d_box)
+    g = [
+        jnp.where(plane, normal[i], _dot3(grad_local, [rot[..., i, j] for j in range(3)]))
+        for i in range(3)
+    ]
+    return d, jnp.stack(g, axis=-1)
 
 
 def _collision_terms(robot: Robot, problem: PlanningProblem, q: Array, c, with_jacobian: bool):
@@ -355,9 +448,16 @@ def _collision_terms(robot: Robot, problem: PlanningProblem, q: Array, c, with_j
     Jacobian. Returns (rows (R,), jacobian (R, N) or None, smallest clearance).
 
     The Jacobian is computed for the ``problem.jacobian_rows`` largest rows only (the others are
-    left zero): a row is zero, with zero gradient, unless one of its pairs is within the margin,
-    and few are at once, so this keeps the exact Gauss-Newton terms at a fraction of the cost."""
-    centres = _sphere_centres(robot, problem, q)
+    left zero), and within them for the ``problem.jacobian_pairs`` largest sphere-pair hinges
+    (obstacle hinges all count): a row or hinge is zero, with zero gradient, unless its pair is
+    within the margin, and few are at once, so this keeps the exact Gauss-Newton terms (exact
+    while the budgets cover every nonzero hinge) at a fraction of the cost."""
+    if with_jacobian:
+        pos, rot, jv, jw = _body_jacobians(robot, q)
+        frames = (pos, jv, jw)
+        centres = _centres_on_bodies(problem, pos, rot)
+    else:
+        centres = _sphere_centres(robot, problem, q)
     radius = problem.sphere_radius
     m = problem.margin
     group = problem.sphere_group  # 0 robot, 1 hand, 2 carried
@@ -379,11 +479,13 @@ def _collision_terms(robot: Robot, problem: PlanningProblem, q: Array, c, with_j
         d, grad = _box_distance_and_gradient(centres_s, problem.obstacles)
         d = d - radius_s[:, None]
         h = jnp.where(obs_mask_s, jnp.maximum(m - d, 0.0), 0.0)
-        diff = centres_s[:, None, :] - centres[partners]
-        dist2 = jnp.sum(diff**2, axis=-1)
-        pos = dist2 > 0
-        dist = jnp.sqrt(jnp.where(pos, dist2, 1.0)) * pos
-        u = diff / jnp.where(pos, dist, 1.0)[..., None]
+        # coordinate by coordinate (as in _box_distance_and_gradient): one fused loop
+        diff = [centres_s[:, None, i] - centres[:, i][partners] for i in range(3)]
+        dist2 = diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2
+        apart = dist2 > 0
+        dist = jnp.sqrt(jnp.where(apart, dist2, 1.0)) * apart
+        inv = 1.0 / jnp.where(apart, dist, 1.0)
+        u = jnp.stack([x * inv for x in diff], axis=-1)
         d_pair = dist - radius_s[:, None] - radius[partners]
         hp = jnp.where(pair_mask_s, jnp.maximum(m - d_pair, 0.0), 0.0)
         return d, grad, h, d_pair, u, hp
@@ -399,11 +501,19 @@ def _collision_terms(robot: Robot, problem: PlanningProblem, q: Array, c, with_j
     _, sel = jax.lax.top_k(rows, k)
     partners = problem.partner[sel]
     _, g, h, _, u, hp = hinges(centres[sel], partners, radius[sel], obs_mask[sel], pair_mask[sel])
-    dcentres = jax.jacfwd(lambda x: _sphere_centres(robot, problem, x))(q)  # (S+K, 3, N)
+    body = problem.sphere_body
     a_vec = -jnp.sum(h[..., None] * g, axis=1)  # d(row^2 / 2)/d centre_s from obstacles
-    b_vec = -hp[..., None] * u  # (k, K, 3) from pairs, w.r.t. centre_s (minus w.r.t. partner)
-    grad = jnp.einsum("si,sin->sn", a_vec + jnp.sum(b_vec, axis=1), dcentres[sel])
-    grad = grad - jnp.einsum("ski,skin->sn", b_vec, dcentres[partners])
+    grad = _generalised_force(a_vec, centres[sel], body[sel], *frames)
+    # pairs: only the problem.jacobian_pairs largest hinges of the selected rows (few pairs
+    # are within the margin at once; the others have zero gradient)
+    num_pairs = min(problem.jacobian_pairs, hp.size)
+    _, top = jax.lax.top_k(hp.reshape(-1), num_pairs)
+    row, slot = top // hp.shape[1], top % hp.shape[1]
+    b_vec = -hp[row, slot][:, None] * u[row, slot]  # d(row^2 / 2)/d centre_s (minus partner)
+    own, other = sel[row], partners[row, slot]
+    pair_grad = _generalised_force(b_vec, centres[own], body[own], *frames)
+    pair_grad = pair_grad - _generalised_force(b_vec, centres[other], body[other], *frames)
+    grad = grad.at[row].add(pair_grad)
     jac_sel = grad / jnp.where(rows[sel] > 0, rows[sel], 1.0)[:, None]
     jac = jnp.zeros((rows.shape[0], q.shape[0]), q.dtype).at[sel].set(jac_sel)
     return rows, jac, smallest

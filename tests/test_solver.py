@@ -5,6 +5,7 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import random_configurations
 
 import jaxplan
 from jaxplan import collision
@@ -201,42 +202,90 @@ def test_constrained_step_solves_the_kkt_system():
     np.testing.assert_allclose(np.asarray(step).reshape(-1), expected, atol=1e-9)
 
 
-def test_collision_jacobian_matches_central_differences(scene, robot):
-    """The closed-form Jacobian of the collision rows equals central differences of the rows
-    (float64), for every row when all rows are linearised and for the largest rows (the rest
-    zero) with the default row budget."""
+def _central_differences(robot, problem, q, c, step=1e-6):
+    return np.stack(
+        [
+            (
+                np.asarray(collision_rows_at(robot, problem, q + step * unit, c))
+                - np.asarray(collision_rows_at(robot, problem, q - step * unit, c))
+            )
+            / (2 * step)
+            for unit in np.eye(8)
+        ],
+        axis=1,
+    )
+
+
+def _check_collision_jacobian(robot, full, q, c, budgets) -> None:
+    """Rows equal collision_rows_at; the Jacobian of the largest rows (of each budget of rows
+    and pairs) equals central differences of the rows, the other rows are zero."""
+    rows = np.asarray(collision_rows_at(robot, full, q, c))
+    auto = _central_differences(robot, full, q, c)
+    for budget, pairs in budgets:
+        problem = dataclasses.replace(full, jacobian_rows=budget, jacobian_pairs=pairs)
+        r, jac = collision_rows_and_jacobian_at(robot, problem, q, c)
+        np.testing.assert_allclose(np.asarray(r), rows, atol=1e-12)
+        top = np.argsort(-rows)[: min(budget, (rows > 0).sum())]
+        np.testing.assert_allclose(np.asarray(jac)[top], auto[top], atol=1e-6)
+        rest = np.setdiff1d(np.arange(len(rows)), np.argsort(-rows)[:budget])
+        assert np.all(np.asarray(jac)[rest] == 0)
+
+
+def _one_step_problem(scene):
     from jaxplan.planner import PlanConfig, _problems, resolve_task
 
     task = resolve_task(scene)
-    full = _problems(task, task.grasps[0], PlanConfig(), scene.q_start, "one-step")["one-step"]
+    return _problems(task, task.grasps[0], PlanConfig(), scene.q_start, "one-step")["one-step"]
+
+
+def test_collision_jacobian_matches_central_differences(scene, robot):
+    """The closed-form Jacobian of the collision rows equals central differences of the rows
+    (float64), for every row when all rows and pairs are linearised and for the largest rows
+    (the rest zero) with the default row and pair budgets: obstacle hinges."""
+    full = _one_step_problem(scene)
     rng = np.random.default_rng(3)
     # configurations that put the arm into the table and the hand near the objects
     q = scene.q_start + np.array([0.35, 0.0, 0.0, 0.05, -1.2, 0.0, 0.3, 0.0])
-    tested = 0
+    everything = (full.sphere_radius.shape[0], full.partner.size)
     for k in range(6):
         qk = jnp.asarray(q + rng.normal(0, 0.05, 8))
         c = 4 + k  # waypoint and carried check points alike
-        rows = np.asarray(collision_rows_at(robot, full, qk, c))
-        assert (rows > 0).sum() >= 2
-        step = 1e-6
-        auto = np.stack(
-            [
-                (
-                    np.asarray(collision_rows_at(robot, full, qk + step * unit, c))
-                    - np.asarray(collision_rows_at(robot, full, qk - step * unit, c))
-                )
-                / (2 * step)
-                for unit in np.eye(8)
-            ],
-            axis=1,
+        assert (np.asarray(collision_rows_at(robot, full, qk, c)) > 0).sum() >= 2
+        _check_collision_jacobian(
+            robot, full, qk, c, [everything, (full.jacobian_rows, full.jacobian_pairs)]
         )
-        for budget in (rows.shape[0], full.jacobian_rows):
-            problem = dataclasses.replace(full, jacobian_rows=budget)
-            r, jac = collision_rows_and_jacobian_at(robot, problem, qk, c)
-            np.testing.assert_allclose(np.asarray(r), rows, atol=1e-12)
-            top = np.argsort(-rows)[: min(budget, (rows > 0).sum())]
-            np.testing.assert_allclose(np.asarray(jac)[top], auto[top], atol=1e-6)
-            rest = np.setdiff1d(np.arange(len(rows)), np.argsort(-rows)[:budget])
-            assert np.all(np.asarray(jac)[rest] == 0)
-        tested += 1
-    assert tested == 6
+
+
+def test_collision_jacobian_of_sphere_pairs_matches_central_differences(scene, robot):
+    """The same for self-collision and carried-object pairs (random in-limit arm poses, which
+    often fold the arm onto the body): every row and pair linearised, and the default budgets
+    where the rows' active pairs fit them."""
+    from jaxplan.problem import _sphere_centres
+
+    full = _one_step_problem(scene)
+    carried_check = int(np.flatnonzero(np.asarray(full.carrying))[0])
+    checks = (0, carried_check)  # a waypoint before the pick, a point while carrying
+    partner, radius = np.asarray(full.partner), np.asarray(full.sphere_radius)
+    everything = (radius.shape[0], partner.size)
+    tested = 0
+    for q in random_configurations(robot, 60, seed=1):
+        q = np.concatenate([scene.q_start[:3], q[3:]])
+        centres = np.asarray(_sphere_centres(robot, full, jnp.asarray(q)))
+        gap = np.linalg.norm(centres[:, None] - centres[partner], axis=-1)
+        gap = gap - radius[:, None] - radius[partner]
+        for c in checks:
+            carrying = bool(full.carrying[c])
+            valid = np.asarray(full.partner_valid) & (
+                ~np.asarray(full.partner_needs_carry) | carrying
+            )
+            active = int(((gap < float(full.margin)) & valid).sum())
+            if active == 0:
+                continue
+            budgets = [everything]
+            if active <= full.jacobian_pairs:
+                budgets.append((full.jacobian_rows, full.jacobian_pairs))
+            _check_collision_jacobian(robot, full, jnp.asarray(q), c, budgets)
+            tested += 1
+        if tested >= 6:
+            break
+    assert tested >= 6
