@@ -530,19 +530,66 @@ def _fk_one(robot: Robot, q: Array, aux: Array) -> tuple[Array, Array]:
     return _stack_poses(*_fk_lists(robot, q, aux), q.shape[:-1])
 
 
+def _fk_entries(robot: Robot, q: Array, aux: Array) -> list:
+    """The 12 B pose entries of every body: positions (3 per body), then rotations (9 per body,
+    row-major); each a Python float (a constant of the model) or an array of the batch shape,
+    the same array wherever a body repeats its parent's entry."""
+    positions, rotations = _fk_lists(robot, q, aux)
+    return [x for p in positions for x in p] + [
+        r[c][i] for r in rotations for i in range(3) for c in range(3)
+    ]
+
+
+_LAYOUTS: dict = {}
+
+
+def _fk_layout(robot: Robot) -> tuple[tuple[bool, float | int], ...]:
+    """Where each of ``_fk_entries`` comes from: ``(True, k)``, the k-th distinct array that
+    ``_fk_pieces`` returns, or ``(False, value)``, a constant. Traced once per robot structure."""
+    key = jax.tree_util.tree_structure(robot)
+    if key not in _LAYOUTS:
+        layout = []
+
+        def probe(q, aux):
+            seen: dict[int, int] = {}
+            for x in _fk_entries(robot, q, aux):
+                if isinstance(x, float):
+                    layout.append((False, x))
+                else:
+                    layout.append((True, seen.setdefault(id(x), len(seen))))
+            return q
+
+        q = jax.ShapeDtypeStruct((1, robot.num_q), jnp.float32)
+        aux = jax.ShapeDtypeStruct((1, len(robot.aux_joint_names)), jnp.float32)
+        jax.eval_shape(probe, q, aux)
+        _LAYOUTS[key] = tuple(layout)
+    return _LAYOUTS[key]
+
+
 @jax.jit
 def _fk_pieces(robot: Robot, q: Array, aux: Array) -> tuple[Array, ...]:
-    positions, rotations = _fk_lists(robot, q, aux)
-    entries = [x for p in positions for x in p] + [x for r in rotations for c in r for x in c]
-    return tuple(jnp.broadcast_to(jnp.asarray(x, q.dtype), q.shape[:-1]) for x in entries)
+    """The distinct arrays of ``_fk_entries``, in first-appearance order (a repeated entry
+    would be returned, i.e. copied and allocated, once per appearance)."""
+    distinct: dict[int, Array] = {}
+    for x in _fk_entries(robot, q, aux):
+        if not isinstance(x, float):
+            distinct.setdefault(id(x), x)
+    return tuple(jnp.broadcast_to(x, q.shape[:-1]) for x in distinct.values())
 
 
-@functools.partial(jax.jit, static_argnames="num_bodies")
-def _assemble_poses(pieces: tuple[Array, ...], num_bodies: int) -> tuple[Array, Array]:
-    flat = jnp.stack(pieces)  # (12 B, n): contiguous copies
-    pos = flat[: 3 * num_bodies].reshape(num_bodies, 3, -1)
-    rot = flat[3 * num_bodies :].reshape(num_bodies, 3, 3, -1)  # body, column, row, batch
-    return jnp.moveaxis(pos, -1, 0), jnp.moveaxis(rot, -1, 0).swapaxes(-1, -2)
+@functools.partial(jax.jit, static_argnames=("layout", "num_bodies"))
+def _assemble_poses(
+    pieces: tuple[Array, ...], q: Array, layout, num_bodies: int
+) -> tuple[Array, Array]:
+    n = q.shape[0]
+    flat = jnp.stack(
+        [pieces[k] if is_piece else jnp.full((n,), k, q.dtype) for is_piece, k in layout],
+        axis=-1,
+    )  # (n, 12 B): body entries row-major, so the reshapes below are free
+    return (
+        flat[:, : 3 * num_bodies].reshape(n, num_bodies, 3),
+        flat[:, 3 * num_bodies :].reshape(n, num_bodies, 3, 3),
+    )
 
 
 def forward_kinematics(
@@ -550,17 +597,20 @@ def forward_kinematics(
 ) -> tuple[Float[Array, "*batch B 3"], Float[Array, "*batch B 3 3"]]:
     """World position and rotation matrix of every body in ``robot.body_names``.
 
-    Two compiled steps: the tree (one fused program with one output per matrix entry), then one
-    copy into the stacked arrays. Fused into one program, XLA:CPU builds the stacked output
-    several times slower than it computes the tree; inside a caller's jit both simply inline.
+    Two compiled steps: the tree (one program with one output per distinct entry: a fixed
+    child repeats entries of its parent's pose, and products with the model's zeros and ones
+    leave constants), then one copy into the stacked arrays. Fused into one program, XLA:CPU
+    builds the stacked output several times slower than it computes the tree; inside a caller's
+    jit the code paths of ``_fk_one`` are used instead.
     """
     q = jnp.asarray(q)
     _check_q(robot, q)
     batch = q.shape[:-1]
     aux = _broadcast_aux(robot, q, aux)
     flat_q, flat_aux = q.reshape(-1, robot.num_q), aux.reshape(-1, aux.shape[-1])
-    pos, rot = _assemble_poses(_fk_pieces(robot, flat_q, flat_aux), len(robot.body_names))
     nb = len(robot.body_names)
+    pieces = _fk_pieces(robot, flat_q, flat_aux)
+    pos, rot = _assemble_poses(pieces, flat_q, _fk_layout(robot), nb)
     return pos.reshape(*batch, nb, 3), rot.reshape(*batch, nb, 3, 3)
 
 
