@@ -7,12 +7,15 @@ and randomised tasks.
 - Success rate: ``--tasks`` randomised tasks (``jaxplan.random_scene``: object pose on the
   table, shelf position) planned with ``--task-seeds`` seeds each, ``--task-batch`` tasks per
   compiled call (``plan_many``); a task succeeds if its best seed passes MuJoCo's verification.
+- Drake: with one task per call, the one-step tasks that ``scripts/bench_drake.py`` also solved
+  (its JSON, ``--drake``) are compared task by task: successes and median planning time.
 
 Planning time is wall time from the scene to the verified plan (IK, seeds, the solve and the
 MuJoCo verification); simulated execution is off here (``PlanConfig(simulate=False)``: it is
 measured by ``scripts/bench_rollout.py``). Run from the repository root::
 
     python scripts/bench_plan.py --seeds 1 16 64 --tasks 100            # this CPU
+    python scripts/bench_plan.py --seeds 16 --tasks 100 --task-batch 1  # task by task, vs Drake
     python scripts/bench_plan.py --seeds 1 16 64 256 1024 --tasks 100 --task-seeds 64
 """
 
@@ -64,6 +67,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--task-seeds", type=int, default=16, help="seeds per randomised task")
     parser.add_argument("--task-batch", type=int, default=10, help="tasks per compiled call")
     parser.add_argument("--out", type=Path, default=Path("results/bench_plan.json"))
+    parser.add_argument(
+        "--drake",
+        type=Path,
+        default=Path("results/bench_drake.json"),
+        help="scripts/bench_drake.py's results, compared task by task (with --task-batch 1)",
+    )
     parser.add_argument("--child", nargs=2, metavar=("MODE", "SEEDS"), help=argparse.SUPPRESS)
     parser.add_argument("--cache", default=None, help=argparse.SUPPRESS)
     return parser.parse_args(argv)
@@ -127,6 +136,38 @@ def task_success(mode: str, tasks: int, seeds: int, batch: int) -> dict:
     }
 
 
+def drake_side_by_side(record: dict, drake_path: Path) -> dict | None:
+    """jaxplan against Drake/SNOPT on the randomised tasks that both ran (``random_scene(i)``
+    is the same task in both benchmarks). Needs one task per call (``--task-batch 1``), so that
+    each task has its own planning time; task 0, whose call compiles, is left out of both."""
+    if record["tasks_per_call"] != 1 or not drake_path.is_file():
+        return None
+    drake = {
+        t["scene_seed"]: t["drake"]["sphere"]
+        for t in json.loads(drake_path.read_text())["tasks"]
+        if "sphere" in t.get("drake", {})
+    }
+    common = [i for i in range(1, record["tasks"]) if i in drake]
+    if not common:
+        return None
+    times = record["time_per_task_s"]["per_call"]
+    ours = statistics.median(times[i] for i in common)
+    theirs = statistics.median(drake[i]["snopt_s"] for i in common)
+    ours_ok = sum(record["successes"][i] for i in common)
+    theirs_ok = sum(bool(drake[i]["success"]) for i in common)
+    return {
+        "drake_results": str(drake_path),
+        "tasks": common,
+        "jaxplan_successes": ours_ok,
+        "drake_successes": theirs_ok,
+        "jaxplan_median_s": ours,
+        "drake_snopt_median_s": theirs,
+        "speedup": theirs / ours,
+        "goal": "speedup >= 10 at equal or better success",
+        "passed": theirs / ours >= 10 and ours_ok >= theirs_ok,
+    }
+
+
 def main() -> None:
     args = parse_args()
     if args.child:
@@ -175,7 +216,10 @@ def main() -> None:
             )
             save()
     for mode in args.modes if args.tasks > 0 else ():
-        tasks.append(task_success(mode, args.tasks, args.task_seeds, args.task_batch))
+        record = task_success(mode, args.tasks, args.task_seeds, args.task_batch)
+        if mode == "one-step":
+            record["drake"] = drake_side_by_side(record, args.drake)
+        tasks.append(record)
         save()
     save()
     print(f"-> {args.out}")
