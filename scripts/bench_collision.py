@@ -16,7 +16,8 @@ Five cells per batch size, each one ``jax.jit`` of ``jax.vmap`` over a one-confi
   (``attach_object``) and removed from the obstacles;
 * ``solver/res`` and ``solver/res_jac``, ``solver_carried/res_jac``: what the trajectory solver
   evaluates, ``jaxplan.problem.collision_rows_at`` and ``collision_rows_and_jacobian_at`` (rows
-  per sphere, the Jacobian in closed form for the ``jacobian_rows`` largest rows) on the default
+  per sphere, the Jacobian in closed form for the ``jacobian_rows`` largest rows and their
+  ``jacobian_pairs`` largest sphere-pair hinges) on the default
   scene's one-step problem (its margin), at a check point before the pick and at one while
   carrying.
 
@@ -325,8 +326,9 @@ NOTES = [
     "Cells with skipped set were not run: their outputs alone would exceed max_output_gb.",
     "solver: jaxplan.problem.collision_rows_at / collision_rows_and_jacobian_at on the default "
     "scene's one-step PlanningProblem (first grasp, PlanConfig() margin, masks and "
-    "jacobian_rows): one row per robot and carried sphere; the Jacobian in closed form (sphere "
-    "centre Jacobians times distance gradients) for the jacobian_rows largest rows only. "
+    "jacobian_rows, jacobian_pairs): one row per robot and carried sphere; the Jacobian in "
+    "closed form (each hinge's force and moment through its bodies' linear and angular "
+    "Jacobians) for the jacobian_rows largest rows and their jacobian_pairs largest pair hinges. "
     "solver_carried: at a check point with the object in the hand.",
 ]
 
@@ -388,6 +390,7 @@ def main() -> None:
                 "mode": "one-step",
                 "margin_m": float(problem.margin),
                 "jacobian_rows": problem.jacobian_rows,
+                "jacobian_pairs": problem.jacobian_pairs,
                 "check_points": {"before_pick": free_point, "carrying": carry_point},
                 "rows": solver_length,
             },
