@@ -581,9 +581,9 @@ def _fk_pieces(robot: Robot, q: Array, aux: Array) -> tuple[Array, ...]:
 def _assemble_poses(
     pieces: tuple[Array, ...], q: Array, layout, num_bodies: int
 ) -> tuple[Array, Array]:
-    n = q.shape[0]
+    n, dtype = q.shape[0], jnp.result_type(q, 1.0)  # an integer q gives floating poses
     flat = jnp.stack(
-        [pieces[k] if is_piece else jnp.full((n,), k, q.dtype) for is_piece, k in layout],
+        [pieces[k] if is_piece else jnp.full((n,), k, dtype) for is_piece, k in layout],
         axis=-1,
     )  # (n, 12 B): body entries row-major, so the reshapes below are free
     return (
@@ -600,8 +600,9 @@ def forward_kinematics(
     Two compiled steps: the tree (one program with one output per distinct entry: a fixed
     child repeats entries of its parent's pose, and products with the model's zeros and ones
     leave constants), then one copy into the stacked arrays. Fused into one program, XLA:CPU
-    builds the stacked output several times slower than it computes the tree; inside a caller's
-    jit the code paths of ``_fk_one`` are used instead.
+    builds the stacked output several times slower than it computes the tree. Inside a caller's
+    jit both steps inline into the caller's program (jaxplan's own jitted code calls
+    ``_fk_one``, which stacks in one step).
     """
     q = jnp.asarray(q)
     _check_q(robot, q)

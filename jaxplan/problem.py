@@ -454,7 +454,7 @@ def _collision_terms(robot: Robot, problem: PlanningProblem, q: Array, c, with_j
     while the budgets cover every nonzero hinge) at a fraction of the cost."""
     if with_jacobian:
         pos, rot, jv, jw = _body_jacobians(robot, q)
-        frames = (pos, jv, jw)
+        body_motion = (pos, jv, jw)  # what _generalised_force needs of the bodies
         centres = _centres_on_bodies(problem, pos, rot)
     else:
         centres = _sphere_centres(robot, problem, q)
@@ -503,7 +503,7 @@ def _collision_terms(robot: Robot, problem: PlanningProblem, q: Array, c, with_j
     _, g, h, _, u, hp = hinges(centres[sel], partners, radius[sel], obs_mask[sel], pair_mask[sel])
     body = problem.sphere_body
     a_vec = -jnp.sum(h[..., None] * g, axis=1)  # d(row^2 / 2)/d centre_s from obstacles
-    grad = _generalised_force(a_vec, centres[sel], body[sel], *frames)
+    grad = _generalised_force(a_vec, centres[sel], body[sel], *body_motion)
     # pairs: only the problem.jacobian_pairs largest hinges of the selected rows (few pairs
     # are within the margin at once; the others have zero gradient)
     num_pairs = min(problem.jacobian_pairs, hp.size)
@@ -511,8 +511,8 @@ def _collision_terms(robot: Robot, problem: PlanningProblem, q: Array, c, with_j
     row, slot = top // hp.shape[1], top % hp.shape[1]
     b_vec = -hp[row, slot][:, None] * u[row, slot]  # d(row^2 / 2)/d centre_s (minus partner)
     own, other = sel[row], partners[row, slot]
-    pair_grad = _generalised_force(b_vec, centres[own], body[own], *frames)
-    pair_grad = pair_grad - _generalised_force(b_vec, centres[other], body[other], *frames)
+    pair_grad = _generalised_force(b_vec, centres[own], body[own], *body_motion)
+    pair_grad = pair_grad - _generalised_force(b_vec, centres[other], body[other], *body_motion)
     grad = grad.at[row].add(pair_grad)
     jac_sel = grad / jnp.where(rows[sel] > 0, rows[sel], 1.0)[:, None]
     jac = jnp.zeros((rows.shape[0], q.shape[0]), q.dtype).at[sel].set(jac_sel)
@@ -528,8 +528,11 @@ def collision_rows_at(robot: Robot, problem: PlanningProblem, q: Array, c: int |
 def collision_rows_and_jacobian_at(
     robot: Robot, problem: PlanningProblem, q: Array, c
 ) -> tuple[Array, Array]:
-    """The rows and their Jacobian w.r.t. q, (R,) and (R, N), in closed form from the sphere
-    centres' Jacobians and the distances' gradients (no differentiation through the distances)."""
+    """The rows and their Jacobian w.r.t. q, (R,) and (R, N), in closed form: each hinge's force
+    (the distance gradient times the hinge) and its moment through the bodies' linear and
+    angular Jacobians, no differentiation through the distances. Only the ``jacobian_rows``
+    largest rows get a Jacobian (the others are zero), from their obstacle hinges and their
+    ``jacobian_pairs`` deepest pair hinges: exact while those budgets cover every nonzero hinge."""
     rows, jac, _ = _collision_terms(robot, problem, q, c, with_jacobian=True)
     return rows, jac
 

@@ -163,6 +163,8 @@ def drake_side_by_side(record: dict, drake_path: Path) -> dict | None:
         "jaxplan_median_s": ours,
         "drake_snopt_median_s": theirs,
         "speedup": theirs / ours,
+        "times": "jaxplan: the whole plan (IK seeding, solve, MuJoCo verification); Drake: "
+        "its SNOPT solves only (bench_drake.py's snopt_s, without its seeding)",
         "goal": "speedup >= 10 at equal or better success",
         "passed": theirs / ours >= 10 and ours_ok >= theirs_ok,
     }

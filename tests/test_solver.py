@@ -210,7 +210,7 @@ def _central_differences(robot, problem, q, c, step=1e-6):
                 - np.asarray(collision_rows_at(robot, problem, q - step * unit, c))
             )
             / (2 * step)
-            for unit in np.eye(8)
+            for unit in np.eye(robot.num_q)
         ],
         axis=1,
     )
@@ -259,7 +259,8 @@ def test_collision_jacobian_matches_central_differences(scene, robot):
 def test_collision_jacobian_of_sphere_pairs_matches_central_differences(scene, robot):
     """The same for self-collision and carried-object pairs (random in-limit arm poses, which
     often fold the arm onto the body): every row and pair linearised, and the default budgets
-    where the rows' active pairs fit them."""
+    where the rows' active pairs fit them (where they do not, the rows are unchanged and the
+    Jacobian finite)."""
     from jaxplan.problem import _sphere_centres
 
     full = _one_step_problem(scene)
@@ -267,7 +268,7 @@ def test_collision_jacobian_of_sphere_pairs_matches_central_differences(scene, r
     checks = (0, carried_check)  # a waypoint before the pick, a point while carrying
     partner, radius = np.asarray(full.partner), np.asarray(full.sphere_radius)
     everything = (radius.shape[0], partner.size)
-    tested = 0
+    tested = over_budget = 0
     for q in random_configurations(robot, 60, seed=1):
         q = np.concatenate([scene.q_start[:3], q[3:]])
         centres = np.asarray(_sphere_centres(robot, full, jnp.asarray(q)))
@@ -284,8 +285,14 @@ def test_collision_jacobian_of_sphere_pairs_matches_central_differences(scene, r
             budgets = [everything]
             if active <= full.jacobian_pairs:
                 budgets.append((full.jacobian_rows, full.jacobian_pairs))
+            else:  # more deep pairs than the budget: same rows, a finite partial Jacobian
+                over_budget += 1
+                rows = np.asarray(collision_rows_at(robot, full, jnp.asarray(q), c))
+                r, jac = collision_rows_and_jacobian_at(robot, full, jnp.asarray(q), c)
+                np.testing.assert_allclose(np.asarray(r), rows, atol=1e-12)
+                assert np.all(np.isfinite(np.asarray(jac)))
             _check_collision_jacobian(robot, full, jnp.asarray(q), c, budgets)
             tested += 1
-        if tested >= 6:
+        if tested >= 6 and over_budget:
             break
-    assert tested >= 6
+    assert tested >= 6 and over_budget
