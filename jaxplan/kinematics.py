@@ -540,41 +540,49 @@ def _fk_entries(robot: Robot, q: Array, aux: Array) -> list:
     ]
 
 
+def _distinct(entries: list) -> tuple[list, tuple[tuple[bool, float | int], ...]]:
+    """The distinct arrays among ``entries`` (first appearance first) and where each entry comes
+    from: ``(True, k)``, the k-th distinct array, or ``(False, value)``, a constant."""
+    index: dict[int, int] = {}
+    arrays, layout = [], []
+    for x in entries:
+        if isinstance(x, float):
+            layout.append((False, x))
+            continue
+        if id(x) not in index:
+            index[id(x)] = len(arrays)
+            arrays.append(x)
+        layout.append((True, index[id(x)]))
+    return arrays, tuple(layout)
+
+
 _LAYOUTS: dict = {}
 
 
 def _fk_layout(robot: Robot) -> tuple[tuple[bool, float | int], ...]:
-    """Where each of ``_fk_entries`` comes from: ``(True, k)``, the k-th distinct array that
-    ``_fk_pieces`` returns, or ``(False, value)``, a constant. Traced once per robot structure."""
+    """``_distinct``'s layout of ``_fk_entries``: which of ``_fk_pieces``' arrays or which
+    constant each entry is. Traced once per robot structure."""
     key = jax.tree_util.tree_structure(robot)
     if key not in _LAYOUTS:
-        layout = []
+        found = []
 
         def probe(q, aux):
-            seen: dict[int, int] = {}
-            for x in _fk_entries(robot, q, aux):
-                if isinstance(x, float):
-                    layout.append((False, x))
-                else:
-                    layout.append((True, seen.setdefault(id(x), len(seen))))
+            found.append(_distinct(_fk_entries(robot, q, aux))[1])
             return q
 
         q = jax.ShapeDtypeStruct((1, robot.num_q), jnp.float32)
         aux = jax.ShapeDtypeStruct((1, len(robot.aux_joint_names)), jnp.float32)
         jax.eval_shape(probe, q, aux)
-        _LAYOUTS[key] = tuple(layout)
+        _LAYOUTS[key] = found[0]
     return _LAYOUTS[key]
 
 
 @jax.jit
 def _fk_pieces(robot: Robot, q: Array, aux: Array) -> tuple[Array, ...]:
-    """The distinct arrays of ``_fk_entries``, in first-appearance order (a repeated entry
-    would be returned, i.e. copied and allocated, once per appearance)."""
-    distinct: dict[int, Array] = {}
-    for x in _fk_entries(robot, q, aux):
-        if not isinstance(x, float):
-            distinct.setdefault(id(x), x)
-    return tuple(jnp.broadcast_to(x, q.shape[:-1]) for x in distinct.values())
+    """The distinct arrays of ``_fk_entries`` (a repeated entry would be returned, i.e. copied
+    and allocated, once per appearance)."""
+    arrays, _ = _distinct(_fk_entries(robot, q, aux))
+    return tuple(jnp.broadcast_to(x, q.shape[:-1]) for x in arrays)
 
 
 @functools.partial(jax.jit, static_argnames=("layout", "num_bodies"))
@@ -654,8 +662,18 @@ def frame_pose(
     return _batched(_frame_one)(robot, q, aux, name)
 
 
-def _vee_skew(m: Array) -> Array:
-    return 0.5 * jnp.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+def angular_jacobian(rot: Float[Array, "*b 3 3"], drot: Float[Array, "*b 3 3 N"]) -> Array:
+    """(..., 3, N) angular velocity per unit of each q_n of rotations ``rot`` whose Jacobian
+    is ``drot``: the vector of the skew matrix ``dR/dq_n R^T``, written out entry by entry (no
+    batched 3x3 products)."""
+
+    def entry(i, j):  # (dR/dq_n R^T)[i, j], (..., N)
+        return sum(drot[..., i, k, :] * rot[..., j, k, None] for k in range(3))
+
+    return 0.5 * jnp.stack(
+        [entry(2, 1) - entry(1, 2), entry(0, 2) - entry(2, 0), entry(1, 0) - entry(0, 1)],
+        axis=-2,
+    )
 
 
 def _jacobian_one(robot: Robot, q: Array, aux: Array, name: str) -> Array:
@@ -663,9 +681,7 @@ def _jacobian_one(robot: Robot, q: Array, aux: Array, name: str) -> Array:
         return _frame_one(robot, qq, aux, name)
 
     (_, rot), (dpos, drot) = pose(q), jax.jacfwd(pose)(q)
-    # angular velocity: omega^ = dR/dq_k R^T
-    angular = jax.vmap(lambda d: _vee_skew(d @ rot.T), in_axes=2, out_axes=1)(drot)
-    return jnp.concatenate([dpos, angular], axis=0)
+    return jnp.concatenate([dpos, angular_jacobian(rot, drot)], axis=0)
 
 
 @functools.partial(jax.jit, static_argnames="name")

@@ -540,14 +540,18 @@ def plan_many(
     ]
 
 
+def _by_cost(status, cost) -> tuple[np.ndarray, np.ndarray]:
+    """Every seed, the converged ones first, each group cheapest first; and which converged."""
+    converged = np.asarray(status) == Status.CONVERGED
+    return np.lexsort((np.asarray(cost), ~converged)), converged
+
+
 def _choose_pick_plan(p: _Prepared, first, T2: int) -> tuple[int, bool]:
     """Two-step: the seed whose pick plan is executed, chosen as a pick planner on its own
     would: the cheapest converged pick plan that MuJoCo verifies (at most
     ``verify_candidates`` are checked), and whether one did; else the cheapest pick plan,
     converged ones first (the plan then fails: no pick plan to execute)."""
-    status, cost = np.asarray(first.status), np.asarray(first.cost)
-    converged = status == Status.CONVERGED
-    order = np.lexsort((cost, ~converged))
+    order, converged = _by_cost(first.status, first.cost)
     real = p.task.truth or p.task
     q0 = np.asarray(p.scene.q_start)[None]
     for s in order[converged[order]][: p.config.verify_candidates]:
@@ -588,16 +592,8 @@ def _finish(
     status = np.asarray(fields.status)
     cost = np.asarray(fields.cost)
     verified: dict[int, dict] = {}
-    best = None
-    order = (
-        [
-            int(s)
-            for s in np.argsort(np.where(status == Status.CONVERGED, cost, np.inf))
-            if status[s] == Status.CONVERGED
-        ]
-        if verify
-        else []
-    )
+    by_cost_all, converged = _by_cost(status, cost)
+    order = [int(s) for s in by_cost_all if converged[s]] if verify else []
     real = p.task.truth or p.task
 
     def passes(s: int) -> bool:
@@ -624,8 +620,7 @@ def _finish(
             place_waypoint=place_wp,
         )
         times = np.where(finite, times, np.inf)
-        converged = set(order)
-        by_time = [int(s) for s in np.argsort(times, kind="stable") if s in converged]
+        by_time = [int(s) for s in np.argsort(times, kind="stable") if converged[s]]
         for s in by_time[: p.config.verify_candidates]:
             if len(passed) >= p.config.simulate_candidates:
                 break

@@ -36,7 +36,7 @@ from .collision import (
     _safe_sqrt,
 )
 from .errors import ConfigurationError
-from .kinematics import Robot, _fk_one, _frame_one, frame_index
+from .kinematics import Robot, _fk_one, _frame_one, angular_jacobian, frame_index
 
 
 @jax.tree_util.register_dataclass
@@ -375,15 +375,7 @@ def _body_jacobians(robot: Robot, q: Array) -> tuple[Array, Array, Array, Array]
         return poses, poses
 
     (dpos, drot), (pos, rot) = jax.jacfwd(fk, has_aux=True)(q)
-
-    # the angular velocity per unit q_n is the vector of the skew matrix dR/dq_n R^T
-    def entry(i, j):  # (dR/dq_n R^T)[i, j], (B, N)
-        return sum(drot[:, i, k] * rot[:, j, k, None] for k in range(3))
-
-    jw = 0.5 * jnp.stack(
-        [entry(2, 1) - entry(1, 2), entry(0, 2) - entry(2, 0), entry(1, 0) - entry(0, 1)], axis=1
-    )
-    return pos, rot, dpos, jw
+    return pos, rot, dpos, angular_jacobian(rot, drot)
 
 
 def _dot3(a: list, b: list):
