@@ -8,7 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .choices import AXES, BACKENDS, DEVICES, MODES
 from .errors import ConfigurationError, JaxplanError
+from .viewer import add_view_command
 
 # hsr.md's check values: configuration (unlisted joints 0) -> palm position in base_link, palm +z.
 HSR_CHECK_VALUES: tuple[tuple[str, dict[str, float], tuple[float, ...], tuple[float, ...]], ...] = (
@@ -84,100 +86,6 @@ def _summary(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
-def _quat_wxyz(rot: np.ndarray) -> list[float]:
-    import mujoco
-
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.asarray(rot, dtype=np.float64).reshape(-1))
-    return [float(x) for x in quat]
-
-
-def trajectory_record(result) -> dict | None:
-    """The returned seed's timed trajectory at the control rate (the planning joints in
-    ``joint_names`` order), the gripper command timeline and a ROS JointTrajectory-shaped
-    export; None if it was not simulated."""
-    ex = result.best_execution
-    if ex is None:
-        return None
-    dt = 1.0 / ex.rate
-    end = int(np.asarray(ex.end_tick)[0]) + 1
-    q = np.asarray(ex.q_ref[0])[:end]
-    qd = np.asarray(ex.qd_ref[0])[:end]
-    qdd = np.gradient(qd, dt, axis=0)  # of the 100 Hz reference (the spline's own, sampled)
-    t = np.arange(end) * dt
-    gripper = np.asarray(ex.gripper[0])[:end]
-    changes = [0] + [int(k) for k in np.flatnonzero(np.diff(gripper)) + 1]
-    names = list(result.joint_names)
-    return {
-        "rate_hz": ex.rate,
-        "t": t.tolist(),
-        "q": q.tolist(),
-        "qd": qd.tolist(),
-        "qdd": qdd.tolist(),
-        "gripper": [{"t": float(t[k]), "hand_motor_joint": float(gripper[k])} for k in changes],
-        "ros_joint_trajectory": {
-            "joint_names": names,
-            "points": [
-                {
-                    "positions": q[k].tolist(),
-                    "velocities": qd[k].tolist(),
-                    "accelerations": qdd[k].tolist(),
-                    "time_from_start": {"sec": int(t[k]), "nanosec": round(float(t[k] % 1) * 1e9)},
-                }
-                for k in range(end)
-            ],
-        },
-    }
-
-
-def plan_record(result, scene, perceived: bool = False) -> dict:
-    """The JSON record of a plan (``plan.json``)."""
-    from .results import run_metadata
-
-    best = result.best
-    shown = best if best is not None else int(np.argmin(result.cost))
-    grasp = result.grasps[result.grasp[shown]]
-    statuses = result.status_names()
-    return {
-        "scene": str(scene.path),
-        "mode": result.mode,
-        "status": "success" if best is not None else "infeasible",
-        "joint_names": list(result.joint_names),
-        "waypoints": result.waypoints[best].tolist() if best is not None else None,
-        "pick_waypoint": result.pick_waypoint,
-        "place_waypoint": result.place_waypoint,
-        "pick_pose": {
-            "position": grasp.pick_pos.tolist(),
-            "quaternion_wxyz": _quat_wxyz(grasp.pick_rot),
-        },
-        "place_pose": {
-            "position": grasp.place_pos.tolist(),
-            "quaternion_wxyz": _quat_wxyz(grasp.place_rot),
-        },
-        "grasp": grasp.label,
-        "planning_time_s": result.planning_time_s,
-        "path_length": result.path_length() if best is not None else None,
-        "cost": float(result.cost[best]) if best is not None else None,
-        "num_seeds": len(result.status),
-        "best_seed": best,
-        "seed_status_counts": {name: statuses.count(name) for name in sorted(set(statuses))},
-        "verification": {str(k): v for k, v in result.verified.items()},
-        "perceived": perceived,
-        "execution_time_s": result.execution_time_s,
-        "simulation": {
-            "verdict": result.simulated.get(best) if best is not None else None,
-            "candidates": {str(k): v for k, v in result.simulated.items()},
-            "lowest_cost_seed": result.lowest_cost,
-            "simulation_time_s": result.simulation_time_s,
-        },
-        "trajectory": trajectory_record(result),
-        "meta": run_metadata(),
-    }
-
-
-DEVICES = ("cpu", "gpu")
-
-
 def _select_device(device: str | None) -> None:
     """Make JAX use ``device`` (before any computation); a clear error if there is none."""
     if device is None:
@@ -197,6 +105,57 @@ def _select_device(device: str | None) -> None:
         ) from err
 
 
+def _writable_folder(folder: str | Path, option: str = "--out") -> Path:
+    """A folder that exists (or can be made) and can be written to; checked before any
+    planning, so that a bad ``--out`` costs no planning time."""
+    import os
+    import tempfile
+
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".jaxplan-write-check-"):
+            pass
+    except OSError as err:
+        reason = err.strerror or str(err)
+        raise ConfigurationError(
+            f"{option} {str(folder)!r} is not a folder jaxplan can write to ({reason}); "
+            "choose another folder"
+        ) from err
+    if not os.access(folder, os.W_OK):
+        raise ConfigurationError(f"{option} {str(folder)!r} is not writable; choose another folder")
+    return folder
+
+
+def _caching(args: argparse.Namespace) -> None:
+    """The persistent compilation cache: on unless ``--no-cache`` (see ``compile_cache``)."""
+    import os
+
+    if getattr(args, "no_cache", False):
+        os.environ["JAXPLAN_NO_CACHE"] = "1"
+    from .compile_cache import enable
+
+    enable()
+
+
+def _reporter(args: argparse.Namespace):
+    from .progress import StatusLine
+
+    return StatusLine(verbose=getattr(args, "verbose", False), quiet=getattr(args, "quiet", False))
+
+
+def _start(args: argparse.Namespace, counts: tuple[str, ...], out) -> Path:
+    """What every planning command checks and sets up before it plans: its count options at
+    least 1, its output folder writable, the device, the compilation cache. Returns the
+    folder."""
+    for option in counts:
+        _at_least_one(args, option)
+    folder = _writable_folder(out)
+    _select_device(args.device)
+    _caching(args)
+    return folder
+
+
 def _at_least_one(args: argparse.Namespace, option: str) -> None:
     """A clear error unless the count option ``--<option>`` is at least 1."""
     value = getattr(args, option)
@@ -205,20 +164,31 @@ def _at_least_one(args: argparse.Namespace, option: str) -> None:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from .planner import PlanConfig, perceived_task, plan
-    from .results import write_json_atomic
+    from .config import PlanConfig
+    from .perception import perceived_task
+    from .pipeline import plan
+    from .plan_file import plan_record, write_plan
     from .scene import load_scene
 
-    _at_least_one(args, "seeds")
-    _select_device(args.device)
+    out = _start(args, ("seeds",), args.out)
+    progress = _reporter(args)
     scene = load_scene(args.scene)
+    if args.perceive:
+        progress("perceive", "sensing the scene with the head camera and modelling it")
     task = perceived_task(scene, seed=args.seed) if args.perceive else None
-    config = PlanConfig(simulate=not args.no_simulate, backend=args.backend)
-    result = plan(
-        scene, mode=args.mode, num_seeds=args.seeds, key=args.seed, task=task, config=config
-    )
-    record = plan_record(result, scene, perceived=args.perceive)
-    path = write_json_atomic(Path(args.out) / "plan.json", record)
+    settings = dict(simulate=not args.no_simulate, backend=args.backend)
+    if args.grasp_speed is not None:
+        settings["grasp_speed"] = args.grasp_speed
+    config = PlanConfig().replace(**settings)
+    try:
+        result = plan(
+            scene, mode=args.mode, num_seeds=args.seeds, key=args.seed, task=task, config=config,
+            progress=progress,
+        )  # fmt: skip
+    finally:
+        progress.close()
+    record = plan_record(result, scene, out, perceived=args.perceive)
+    path = write_plan(out / "plan.json", record)
     counts = ", ".join(f"{n} {k}" for k, n in record["seed_status_counts"].items())
     print(
         f"{args.mode} plan on {scene.path.name}: {record['status']} ({counts} of {args.seeds} seeds)"
@@ -226,29 +196,27 @@ def _plan(args: argparse.Namespace) -> int:
     if result.best is not None:
         print(
             f"  best seed {result.best}: cost {record['cost']:.3f}, path length {record['path_length']:.3f}, "
-            f"grasp {record['grasp']}"
+            f"grasp {record['grasp']['label']}"
         )
     if result.execution_time_s is not None:
         print(
             f"  simulated execution {result.execution_time_s:.2f} s (fastest executable of "
-            f"{len(result.simulated)} simulated; lowest-cost seed {result.lowest_cost})"
+            f"{len(result.simulated_seeds)} simulated; lowest-cost seed {result.lowest_cost})"
         )
     print(f"  planning time {result.planning_time_s:.2f} s -> {path}")
     return 0 if result.best is not None else 1
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from .experiments import run_paper_experiment, stderr_progress
-    from .planner import PlanConfig
+    from .config import PlanConfig
+    from .experiments import results_dir, run_paper_experiment, stderr_progress
 
-    _at_least_one(args, "trials")
-    _at_least_one(args, "seeds")
-    _select_device(args.device)
+    _start(args, ("trials", "seeds"), results_dir(args.out or args.name))
     summary = run_paper_experiment(
         args.out or args.name,
         trials=args.trials,
         num_seeds=args.seeds,
-        config=PlanConfig(backend=args.backend),
+        config=PlanConfig().replace(backend=args.backend),
         perceive=not args.no_perception,
         perception_seed=args.seed,
         first_key=args.seed,
@@ -271,18 +239,16 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from .experiments import run_sweep, stderr_progress
-    from .planner import PlanConfig
+    from .config import PlanConfig
+    from .experiments import results_dir, run_sweep, stderr_progress
 
-    _at_least_one(args, "tasks")
-    _at_least_one(args, "seeds")
-    _select_device(args.device)
+    _start(args, ("tasks", "seeds"), results_dir(args.out or f"sweep_{args.axis}"))
     summary = run_sweep(
         args.out or f"sweep_{args.axis}",
         args.axis,
         args.values,
         args.tasks,
-        PlanConfig(backend=args.backend),
+        PlanConfig().replace(backend=args.backend),
         mode=args.mode,
         num_seeds=args.seeds,
         key=args.seed,
@@ -299,6 +265,7 @@ def _render(args: argparse.Namespace) -> int:
 
     plan_json = Path(args.plan)
     out = Path(args.out) if args.out else plan_json.with_suffix(".gif")
+    _writable_folder(out.parent)
     result = render_plan(plan_json, out, fps=args.fps, width=args.width, height=args.height)
     print(f"{result.frames} frames ({result.duration_s:.1f} s) -> {result.animation}")
     if result.strip is not None:
@@ -306,16 +273,29 @@ def _render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from .plan_file import read_plan, ros_joint_trajectory
+    from .results import write_json_atomic
+
+    trajectory = ros_joint_trajectory(read_plan(args.plan))
+    _writable_folder(Path(args.ros).parent, "--ros")
+    path = write_json_atomic(args.ros, trajectory)
+    print(
+        f"{len(trajectory['points'])} points of {len(trajectory['joint_names'])} joints -> {path}"
+    )
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     import time
 
-    from .planner import plan
+    from .pipeline import plan
     from .results import run_metadata, write_json_atomic
     from .scene import load_scene
 
     if not args.seeds or min(args.seeds) < 1:
         raise ConfigurationError(f"--seeds must be positive integers; got {args.seeds}")
-    _select_device(args.device)
+    _start(args, ("repeats",), args.out)
     scene = load_scene(args.scene)
     rows = []
     for seeds in args.seeds:
@@ -362,49 +342,74 @@ def _table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Every option's default shown (unless its help says it, or it is a flag); the description
+    and examples kept as written."""
+
+    def _fill_text(self, text, width, indent):
+        import textwrap
+
+        return "\n".join(
+            line
+            if line.startswith(" ") or not line
+            else textwrap.fill(line, width, initial_indent=indent, subsequent_indent=indent)
+            for line in text.splitlines()
+        )
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or action.default in (None, False, argparse.SUPPRESS):
+            return text
+        if action.option_strings or action.nargs in ("?", "*"):
+            value = action.default
+            shown = " ".join(map(str, value)) if isinstance(value, list) else value
+            return f"{text} (default: {shown})"
+        return text
+
+
+def _command(sub, name: str, help: str, description: str, examples: list[str]):
+    epilog = "examples:\n" + "\n".join(f"  {line}" for line in examples)
+    return sub.add_parser(
+        name, help=help, description=description, epilog=epilog, formatter_class=_HelpFormatter
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser (imports nothing heavy: ``--help`` answers at once)."""
     parser = argparse.ArgumentParser(
         prog="jaxplan",
         description="JAX batch trajectory optimisation for one-step pick-and-place (Toyota HSR).",
+        epilog="examples:\n  jaxplan plan\n  jaxplan plan --mode two-step --seeds 64\n"
+        "  jaxplan render results/plan/plan.json\n\nEach command has its own --help.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    summary = sub.add_parser(
-        "summary",
-        help="load the robot and a scene, print a summary and check the forward kinematics",
-        description="Load the robot model and a scene, print a summary, and check jaxplan's forward "
+    summary = _command(
+        sub, "summary",
+        "load the robot and a scene, print a summary and check the forward kinematics",
+        "Load the robot model and a scene, print a summary, and check jaxplan's forward "
         "kinematics against MuJoCo and Toyota's published values.",
-    )
+        ["jaxplan summary", "jaxplan summary --scene my_scene.xml"],
+    )  # fmt: skip
     _scene_option(summary)
     summary.set_defaults(func=_summary)
 
-    from .planner import MODES
-
-    planp = sub.add_parser(
-        "plan",
-        help="plan a pick-and-place in a scene and write plan.json",
-        description="Plan the scene's pick-and-place (one trajectory, or two for two-step) over "
-        "many seeds, verify the best in MuJoCo, and write DIR/plan.json.",
-    )
+    planp = _command(
+        sub, "plan", "plan a pick-and-place in a scene and write plan.json",
+        "Plan the scene's pick-and-place (one trajectory, or two for two-step) over many seeds, "
+        "verify the candidates in MuJoCo, execute the fastest in simulation, and write "
+        "DIR/plan.json (jaxplan export turns it into a ROS JointTrajectory). The first plan in a "
+        "process compiles the solver; the persistent compilation cache keeps it for later runs.",
+        ["jaxplan plan", "jaxplan plan --mode two-step --seeds 64 --out results/two_step",
+         "jaxplan plan --perceive --device cpu", "jaxplan plan --no-simulate -v"],
+    )  # fmt: skip
     _scene_option(planp)
+    planp.add_argument("--mode", default="one-step", choices=MODES, help="planning mode")
     planp.add_argument(
-        "--mode",
-        default="one-step",
-        choices=MODES,
-        help="one-step (the paper's) or two-step planning",
+        "--seeds", type=int, default=16, metavar="N", help="seeds optimised in parallel"
     )
-    planp.add_argument(
-        "--seeds",
-        type=int,
-        default=16,
-        metavar="N",
-        help="number of seeds optimised in parallel (default 16)",
-    )
-    planp.add_argument(
-        "--seed", type=int, default=0, help="random seed of the seed generation (default 0)"
-    )
-    planp.add_argument(
-        "--out", default="results/plan", metavar="DIR", help="output folder (default results/plan)"
-    )
+    planp.add_argument("--seed", type=int, default=0, help="random seed of the seed generation")
+    planp.add_argument("--out", default="results/plan", metavar="DIR", help="output folder")
     planp.add_argument(
         "--perceive",
         action="store_true",
@@ -417,41 +422,55 @@ def build_parser() -> argparse.ArgumentParser:
         help="skip the simulated execution of the candidates: return the cheapest verified seed "
         "(no trajectory, no execution time)",
     )
+    planp.add_argument(
+        "--grasp-speed",
+        type=float,
+        default=None,
+        metavar="M_PER_S",
+        help="one-step: the palm's largest speed at the pick [m/s] (default: "
+        "jaxplan.config.GRASP_SPEED)",
+    )
     _device_option(planp)
     _backend_option(planp)
-    planp.set_defaults(func=_plan)
-
-    from .experiments import AXES
-
-    exp = sub.add_parser(
-        "experiment",
-        help="the paper's experiment: one-step against two-step, N trials each",
-        description="The paper's protocol: model the scene once (perception), then plan and "
-        "execute one-step and two-step N times each; report planning time, path length and "
-        "execution time (mean, std) beside the paper's numbers, and redraw its Figure 2. "
-        "Resumes an interrupted run.",
+    _run_options(planp)
+    planp.set_defaults(
+        func=_plan, interrupted="nothing was written (an earlier plan.json is unchanged)"
     )
+
+    exp = _command(
+        sub, "experiment", "the paper's experiment: one-step against two-step, N trials each",
+        "The paper's protocol: model the scene once (perception), then plan and execute "
+        "one-step and two-step N times each; report planning time, path length and execution "
+        "time (mean, std) beside the paper's numbers, and redraw its Figure 2. Resumes an "
+        "interrupted run.",
+        ["jaxplan experiment paper", "jaxplan experiment paper --trials 3 --out results/paper_quick"],
+    )  # fmt: skip
     exp.add_argument("name", choices=["paper"], help="which experiment (only: paper)")
-    exp.add_argument("--trials", type=int, default=15, help="trials per mode (default 15)")
-    exp.add_argument("--seeds", type=int, default=16, help="seeds per plan (default 16)")
+    exp.add_argument("--trials", type=int, default=15, help="trials per mode")
+    exp.add_argument("--seeds", type=int, default=16, help="seeds per plan")
     exp.add_argument("--seed", type=int, default=0, help="first trial key and perception noise")
     exp.add_argument(
         "--no-perception", action="store_true", help="plan on the scene file's true poses"
     )
     exp.add_argument(
-        "--out", default=None, metavar="DIR", help="results folder (default results/paper)"
+        "--out", default=None, metavar="DIR", help="results folder (default: results/paper)"
     )
     _device_option(exp)
     _backend_option(exp)
-    exp.set_defaults(func=_experiment)
-
-    sweep = sub.add_parser(
-        "sweep",
-        help="success, execution and planning time against one setting",
-        description="Plan randomised tasks for each value of one setting and report success "
-        "rate, best execution time and planning time (JSON, CSV, PNG under results/NAME). "
-        "Resumes an interrupted run.",
+    _run_options(exp)
+    exp.set_defaults(
+        func=_experiment,
+        interrupted="the finished trials are kept; rerun the same command to resume",
     )
+
+    sweep = _command(
+        sub, "sweep", "success, execution and planning time against one setting",
+        "Plan randomised tasks for each value of one setting and report success rate, best "
+        "execution time and planning time (JSON, CSV, PNG under results/NAME). Resumes an "
+        "interrupted run.",
+        ["jaxplan sweep seeds 1 16 64 --tasks 8", "jaxplan sweep solver gauss-newton lbfgs",
+         "jaxplan sweep interp 2 5 8 --tasks 4 --out results/my_sweep"],
+    )  # fmt: skip
     sweep.add_argument("axis", choices=AXES, help="the setting to vary")
     sweep.add_argument(
         "values",
@@ -459,42 +478,65 @@ def build_parser() -> argparse.ArgumentParser:
         help="its values (seeds: 1-4096; solver: gauss-newton lbfgs; "
         "waypoints: T >= 2; interp: >= 0)",
     )
-    sweep.add_argument("--tasks", type=int, default=8, help="randomised tasks (default 8)")
-    sweep.add_argument("--seeds", type=int, default=16, help="seeds when not swept (default 16)")
+    sweep.add_argument("--tasks", type=int, default=8, help="randomised tasks")
+    sweep.add_argument("--seeds", type=int, default=16, help="seeds when not swept")
     sweep.add_argument("--mode", default="one-step", choices=MODES, help="planning mode")
     sweep.add_argument("--seed", type=int, default=0, help="planner key")
-    sweep.add_argument("--out", default=None, metavar="DIR", help="results folder")
+    sweep.add_argument(
+        "--out", default=None, metavar="DIR", help="results folder (default: results/sweep_AXIS)"
+    )
     _device_option(sweep)
     _backend_option(sweep)
-    sweep.set_defaults(func=_sweep)
-
-    bench = sub.add_parser(
-        "bench",
-        help="time planning on a scene for several seed counts",
-        description="Plan the scene once per seed count to compile, then --repeats times warm; "
-        "print the median planning time and write DIR/bench.json. The full benchmarks are "
-        "the scripts/bench_*.py of the repository.",
+    _run_options(sweep)
+    sweep.set_defaults(
+        func=_sweep, interrupted="the finished trials are kept; rerun the same command to resume"
     )
+
+    bench = _command(
+        sub, "bench", "time planning on a scene for several seed counts",
+        "Plan the scene once per seed count to compile, then --repeats times warm; print the "
+        "median planning time and write DIR/bench.json. The full benchmarks are the "
+        "scripts/bench_*.py of the repository.",
+        ["jaxplan bench", "jaxplan bench --seeds 1 16 64 --repeats 5"],
+    )  # fmt: skip
     _scene_option(bench)
     bench.add_argument("--seeds", type=int, nargs="+", default=[16], help="seed counts")
     bench.add_argument("--mode", default="one-step", choices=MODES, help="planning mode")
     bench.add_argument("--repeats", type=int, default=3, help="warm calls per seed count")
     bench.add_argument("--out", default="results/bench", metavar="DIR", help="output folder")
     _device_option(bench)
-    bench.set_defaults(func=_bench)
+    _run_options(bench)
+    bench.set_defaults(func=_bench, interrupted="nothing was written")
 
-    render = sub.add_parser(
-        "render",
-        help="render a plan.json's execution to a GIF and a PNG strip",
-        description="Replay a plan (its simulated execution if recorded, else its timed "
-        "trajectory) with MuJoCo's offscreen renderer, the planned palm path drawn in.",
-    )
+    render = _command(
+        sub, "render", "render a plan.json's execution to a GIF and a PNG strip",
+        "Replay a plan (its timed trajectory if recorded, else its waypoints timed as the "
+        "execution times them) with MuJoCo's offscreen renderer, the planned palm path drawn "
+        "in. Without a display set MUJOCO_GL=egl (or osmesa) for offscreen OpenGL.",
+        ["MUJOCO_GL=egl jaxplan render results/plan/plan.json",
+         "MUJOCO_GL=egl jaxplan render results/plan/plan.json --out plan.mp4 --fps 25"],
+    )  # fmt: skip
     render.add_argument("plan", metavar="PLAN_JSON", help="a plan.json written by jaxplan plan")
-    render.add_argument("--out", default=None, help="GIF or MP4 path (default: beside plan.json)")
-    render.add_argument("--fps", type=float, default=10.0, help="frames per second (default 10)")
+    render.add_argument(
+        "--out", default=None, help="GIF or MP4 path (default: beside plan.json, .gif)"
+    )
+    render.add_argument("--fps", type=float, default=10.0, help="frames per second")
     render.add_argument("--width", type=int, default=480, help="frame width in pixels")
     render.add_argument("--height", type=int, default=360, help="frame height in pixels")
-    render.set_defaults(func=_render)
+    render.set_defaults(func=_render, interrupted="no animation was written")
+
+    export = _command(
+        sub, "export", "export a plan.json's timed trajectory as a ROS JointTrajectory",
+        "Write the plan's timed trajectory as a ROS trajectory_msgs/JointTrajectory (JSON: "
+        "joint_names and points), the gripper (hand_motor_joint) as one more joint.",
+        ["jaxplan export results/plan/plan.json --ros results/plan/trajectory_ros.json"],
+    )  # fmt: skip
+    export.add_argument("plan", metavar="PLAN_JSON", help="a plan.json written by jaxplan plan")
+    export.add_argument(
+        "--ros", required=True, metavar="OUT_JSON", help="where to write the JointTrajectory"
+    )
+    export.set_defaults(func=_export, interrupted="nothing was written")
+    add_view_command(sub, _command)
     return parser
 
 
@@ -517,14 +559,31 @@ def _device_option(parser: argparse.ArgumentParser) -> None:
 
 
 def _backend_option(parser: argparse.ArgumentParser) -> None:
-    from .rollout import BACKENDS
-
     parser.add_argument(
         "--backend",
         choices=BACKENDS,
         default=None,
         help="simulated execution: c (MuJoCo's multi-threaded mujoco.rollout) or mjx (MJX, "
         "jitted); default: mjx when JAX runs on a GPU, else c",
+    )
+
+
+def _run_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="do not use the persistent compilation cache (JAXPLAN_CACHE_DIR, default "
+        "~/.cache/jaxplan/jax)",
+    )
+    loud = parser.add_mutually_exclusive_group()
+    loud.add_argument(
+        "-q", "--quiet", action="store_true", help="no progress lines (only the result)"
+    )
+    loud.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        help="one progress line per phase, also when the output is not a terminal",
     )
 
 
@@ -536,7 +595,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"jaxplan: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("jaxplan: interrupted; rerun the same command to resume", file=sys.stderr)
+        print(f"\njaxplan: interrupted; {args.interrupted}", file=sys.stderr)
         return 130
 
 

@@ -1,20 +1,39 @@
-"""Sphere-approximated collision model: obstacles, exact signed distances, clearances, penalties.
+"""Sphere-approximated collision model: obstacles, the robot's spheres, and the one collision
+kernel that the solver, the reference clearances, the tests and the benchmarks all run.
 
-Every obstacle is a *rounded box* (a box of half extents ``half`` grown by ``radius``) or a
-plane. A rounded box is exactly a box (radius 0), a capsule (half extents (0, 0, L/2)) or a sphere
-(half extents 0), so one vectorised signed-distance function serves them all, and the distance of a
+Obstacles. Every obstacle is a *rounded box* (a box of half extents ``half`` grown by ``radius``)
+or a plane. A rounded box is exactly a box (radius 0), a capsule (half extents (0, 0, L/2)) or a
+sphere (half extents 0), so one signed-distance function serves them all, and the distance of a
 sphere of radius r centred at c is ``sd(c) - r`` (exact for convex shapes, penetration included).
 MuJoCo cylinders become their bounding box, ellipsoids their bounding box, meshes the oriented
 bounding box of their convex hull: conservative, never smaller than the real geometry.
 
-The robot carries its spheres (``Robot.sphere_*``, fitted by ``scripts/make_spheres.py``);
-``robot_spheres`` places them in the world. An object held in the hand is a ``SphereSet`` in the
-palm frame (``attach_object``).
+Spheres. ``RobotSpheres`` is the robot's sphere model apart from its kinematics (as pyroki keeps
+``RobotCollision`` apart from ``Robot``): each sphere's link, centre and radius, the checked
+self-collision pairs and the hand's links, from ``models/hsr/spheres.json`` (fitted by
+``scripts/make_spheres.py``). An object held in the hand is a ``SphereSet`` in the palm frame
+(``attach_object``). ``sphere_model`` joins both on the host into the kernel's ``SphereModel``:
+every sphere on its body and in its group (robot, hand, carried), and every checked sphere pair
+listed once, in a padded partner table.
+
+The kernel, for one configuration ``q`` (vmap it from outside): the spheres' world centres
+(``sphere_centres``), their signed distances to every obstacle with the gradient in closed form
+(``box_distance_and_gradient``) and the sphere pairs' distances, restricted to what is checked
+(a ``CollisionCheck``: the spheres, the obstacles and the masks that ``collision_check`` makes,
+per sphere group the obstacles that are active, planes skipped where the spheres ask; pairs by
+validity and carrying). From them ``checked_distances`` (every checked clearance, and their
+``minimum()``), ``collision_rows`` (one row per sphere: the root of the summed squared hinges of
+its pairs) and ``collision_rows_and_jacobian`` (their Jacobian in closed form, the virtual work of
+each hinge's force through the bodies' Jacobians). ``jaxplan.problem`` calls them at its check
+points with its masks; the reference path (``clearances``, ``collision_residual_one``:
+everything checked, ``check_everything``) calls them too.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -23,8 +42,9 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from ._pytree import static_field as _static
-from .errors import FrameNotFoundError
-from .kinematics import Robot, _batched, _fk_one
+from .assets import hsr_spheres
+from .errors import ConfigurationError, FrameNotFoundError, SceneError
+from .kinematics import Robot, _batched, _fk_one, angular_jacobian
 
 _GEOM = mujoco.mjtGeom
 
@@ -191,6 +211,71 @@ def obstacles_from_entries(entries: list[dict]) -> Obstacles:
     )
 
 
+# --------------------------------------------------------------------------- the robot's spheres
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class RobotSpheres:
+    """The robot's collision spheres and checked self-collision pairs, on the links of a
+    ``Robot``. Load it with ``RobotSpheres.from_file``."""
+
+    hand_links: tuple[str, ...] = _static()
+    """The links around a held object (wrist, palm, fingers): "the hand" of the sphere model.
+    Its spheres are not checked against a carried object, and may touch the pick object on the
+    final approach."""
+    body: Int[Array, " S"]
+    """Index into ``robot.body_names`` of each sphere's link."""
+    center: Float[Array, "S 3"]
+    """Sphere centres in their link frames [m]."""
+    radius: Float[Array, " S"]
+    """Sphere radii [m]."""
+    skip_planes: Bool[Array, " S"]
+    """Spheres not checked against planes (the base, which drives on the floor)."""
+    in_hand: Bool[Array, " S"]
+    """Spheres on one of ``hand_links``."""
+    self_pairs: Int[Array, "P 2"]
+    """Sphere index pairs checked for self-collision (from the link pairs that can meet)."""
+
+    @classmethod
+    def from_file(cls, robot: Robot, spheres: str | Path | dict = "default") -> RobotSpheres:
+        """The sphere model of ``robot`` from a ``spheres.json`` (a path, its parsed dict, or
+        ``"default"``: the packaged ``models/hsr/spheres.json``; see ``scripts/make_spheres.py``
+        for the format)."""
+        if isinstance(spheres, str) and spheres == "default":
+            spheres = hsr_spheres()
+        if not isinstance(spheres, dict):
+            path = Path(spheres)
+            if not path.is_file():
+                raise SceneError(
+                    f"sphere model {str(path)!r} does not exist (scripts/make_spheres.py writes it)"
+                )
+            spheres = json.loads(path.read_text())
+        names = robot.body_names
+        entries = spheres["spheres"]
+        hand = tuple(spheres.get("hand_links", ()))
+        skip = set(spheres.get("skip_planes", ()))
+        for link in [e["link"] for e in entries] + list(hand) + list(skip):
+            if link not in names:
+                raise FrameNotFoundError("sphere link", link, names)
+        pairs = np.array(spheres["self_collision_sphere_pairs"], dtype=np.int32).reshape(-1, 2)
+        if pairs.size and (pairs.min() < 0 or pairs.max() >= len(entries)):
+            raise ConfigurationError(
+                f"self_collision_sphere_pairs index spheres 0..{len(entries) - 1}; got "
+                f"{pairs.min()}..{pairs.max()}"
+            )
+        links = [e["link"] for e in entries]
+        return cls(
+            hand_links=hand,
+            body=jnp.asarray(np.array([names.index(x) for x in links], dtype=np.int32)),
+            center=jnp.asarray(np.array([e["center"] for e in entries]).reshape(-1, 3)),
+            radius=jnp.asarray(np.array([e["radius"] for e in entries], dtype=np.float64)),
+            skip_planes=jnp.asarray(np.array([x in skip for x in links], dtype=bool)),
+            in_hand=jnp.asarray(np.array([x in hand for x in links], dtype=bool)),
+            self_pairs=jnp.asarray(pairs),
+        )
+
+
 # --------------------------------------------------------------------------- signed distances
 
 
@@ -200,9 +285,55 @@ def _safe_sqrt(x: Array) -> Array:
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
 
 
-def _safe_norm(x: Array) -> Array:
-    """Euclidean norm over the last axis with a finite (zero) gradient at the origin."""
-    return _safe_sqrt(jnp.sum(x * x, axis=-1))
+@jax.custom_jvp
+def _sqrt0(x: Array) -> Array:
+    """``jnp.sqrt`` whose derivative at 0 is 0 instead of infinite, so that the distance outside
+    a box stays differentiable at points on or inside it (undifferentiated it is ``jnp.sqrt``,
+    the same compiled code)."""
+    return jnp.sqrt(x)
+
+
+@_sqrt0.defjvp
+def _sqrt0_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    y = jnp.sqrt(x)
+    positive = x > 0
+    return y, jnp.where(positive, dx / (2.0 * jnp.where(positive, y, 1.0)), 0.0)
+
+
+def _dot3(a: list, b: list):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a: list, b: list) -> list:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _rounded_box(rel: list, rot: Array, half: Array, radius: Array) -> tuple[Array, list]:
+    """Signed distance to rounded boxes and its gradient w.r.t. the point (world frame), from
+    the three coordinates of ``point - centre`` (``rel``, arrays of one broadcast shape ``b``),
+    ``rot`` (b, 3, 3), ``half`` (b, 3), ``radius`` (b). Written coordinate by coordinate, so that
+    XLA fuses it into a few elementwise loops."""
+    local = [_dot3(rel, [rot[..., j, i] for j in range(3)]) for i in range(3)]  # R^T rel
+    q = [jnp.abs(local[i]) - half[..., i] for i in range(3)]
+    outside = [jnp.maximum(x, 0.0) for x in q]
+    norm_out = _sqrt0(_dot3(outside, outside))
+    is_out = norm_out > 0
+    q_max = jnp.maximum(jnp.maximum(q[0], q[1]), q[2])
+    d = norm_out + jnp.minimum(q_max, 0.0) - radius
+    # inside: the gradient is the outward normal of the nearest face (argmax of q, first wins)
+    nearest = [
+        (q[0] >= q[1]) & (q[0] >= q[2]),
+        (q[1] > q[0]) & (q[1] >= q[2]),
+        (q[2] > q[0]) & (q[2] > q[1]),
+    ]
+    inv_out = 1.0 / jnp.where(is_out, norm_out, 1.0)
+    grad_local = [
+        jnp.where(local[i] >= 0, 1.0, -1.0)
+        * jnp.where(is_out, outside[i] * inv_out, nearest[i].astype(d.dtype))
+        for i in range(3)
+    ]
+    return d, [_dot3(grad_local, [rot[..., i, j] for j in range(3)]) for i in range(3)]
 
 
 def rounded_box_distance(
@@ -212,30 +343,48 @@ def rounded_box_distance(
     half: Float[Array, "*b 3"],
     radius: Float[Array, "*b"],
 ) -> Float[Array, "*b"]:
-    """Exact signed distance from a point to a rounded box (negative inside) [m]."""
-    local = jnp.einsum("...ji,...j->...i", rot, point - center)
-    q = jnp.abs(local) - half
-    outside = _safe_norm(jnp.maximum(q, 0.0))
-    inside = jnp.minimum(jnp.max(q, axis=-1), 0.0)
-    return outside + inside - radius
+    """Exact signed distance from a point to a rounded box (negative inside) [m]: the kernel's
+    distance (``box_distance_and_gradient``) for one box per point."""
+    point, center = jnp.asarray(point), jnp.asarray(center)
+    rel = [point[..., i] - center[..., i] for i in range(3)]
+    return _rounded_box(rel, jnp.asarray(rot), jnp.asarray(half), radius)[0]
+
+
+def box_distance_and_gradient(
+    points: Float[Array, "P 3"], obstacles: Obstacles
+) -> tuple[Float[Array, "P O"], Float[Array, "P O 3"]]:
+    """Signed distance from points to every obstacle [m] (rounded boxes; planes: the height
+    above them) and its gradient w.r.t. the point, in closed form. The collision kernel's
+    distance: inactive obstacles are not masked here (see ``collision_check``)."""
+    rel = [points[:, None, i] - obstacles.center[None, :, i] for i in range(3)]
+    rot = obstacles.rot[None]  # (1, O, 3, 3)
+    d_box, g_box = _rounded_box(rel, rot, obstacles.half[None], obstacles.radius[None])
+    normal = [rot[..., i, 2] for i in range(3)]  # planes: the third column
+    plane = obstacles.is_plane[None]
+    d = jnp.where(plane, _dot3(rel, normal), d_box)
+    g = [jnp.where(plane, normal[i], g_box[i]) for i in range(3)]
+    return d, jnp.stack(g, axis=-1)
 
 
 def point_obstacle_distance(
     point: Float[Array, "*b 3"], obstacles: Obstacles
 ) -> Float[Array, "*b O"]:
     """Signed distance from points to every obstacle (+inf for inactive ones) [m]."""
-    p = point[..., None, :]
-    box = rounded_box_distance(p, obstacles.center, obstacles.rot, obstacles.half, obstacles.radius)
-    plane = jnp.einsum("...oi,oi->...o", p - obstacles.center, obstacles.rot[..., 2])
-    d = jnp.where(obstacles.is_plane, plane, box)
-    return jnp.where(obstacles.active, d, jnp.inf)
+    point = jnp.asarray(point)
+    d, _ = box_distance_and_gradient(point.reshape(-1, 3), obstacles)
+    d = jnp.where(obstacles.active, d, jnp.inf)
+    return d.reshape(*point.shape[:-1], d.shape[-1])
 
 
-def sphere_obstacle_clearance(
-    centers: Float[Array, "*b 3"], radii: Float[Array, "*b"], obstacles: Obstacles
-) -> Float[Array, "*b O"]:
-    """Signed clearance between spheres and every obstacle [m] (negative: penetration)."""
-    return point_obstacle_distance(centers, obstacles) - radii[..., None]
+def _pair_distance(diff: list) -> tuple[Array, Array]:
+    """Distance between sphere centres from the three coordinates of their difference, and the
+    unit direction (..., 3) from the second to the first (zero, with a zero gradient of the
+    distance, at coincident centres)."""
+    dist2 = diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2
+    apart = dist2 > 0
+    dist = jnp.sqrt(jnp.where(apart, dist2, 1.0)) * apart
+    inv = 1.0 / jnp.where(apart, dist, 1.0)
+    return dist, jnp.stack([x * inv for x in diff], axis=-1)
 
 
 def sphere_pair_clearance(
@@ -244,106 +393,178 @@ def sphere_pair_clearance(
     c2: Float[Array, "*b 3"],
     r2: Float[Array, "*b"],
 ) -> Float[Array, "*b"]:
-    """Signed clearance between pairs of spheres [m]; finite gradient at coincident centres."""
-    return _safe_norm(c1 - c2) - r1 - r2
+    """Signed clearance between pairs of spheres [m] (the kernel's pair distance); finite
+    gradient at coincident centres."""
+    c1, c2 = jnp.asarray(c1), jnp.asarray(c2)
+    return _pair_distance([c1[..., i] - c2[..., i] for i in range(3)])[0] - r1 - r2
 
 
-# --------------------------------------------------------------------------- robot spheres
+# --------------------------------------------------------------------------- the sphere model
 
-
-def _spheres_one(robot: Robot, q: Array, aux: Array) -> tuple[Array, Array]:
-    pos, rot = _fk_one(robot, q, aux)
-    body = robot.sphere_body
-    centers = pos[body] + jnp.einsum("sij,sj->si", rot[body], robot.sphere_center)
-    return centers, robot.sphere_radius
-
-
-@jax.jit
-@_batched
-def robot_spheres(
-    robot: Robot, q: Float[Array, "*batch N"], aux: Float[Array, "*batch A"] | None = None
-) -> tuple[Float[Array, "*batch S 3"], Float[Array, "*batch S"]]:
-    """World centres and radii of the robot's collision spheres."""
-    return _spheres_one(robot, q, aux)
-
-
-def palm_pose_one(robot: Robot, q: Array, aux: Array) -> tuple[Array, Array]:
-    """World pose of the frame carried objects are attached to (``hand_palm_link``)."""
-    pos, rot = _fk_one(robot, q, aux)
-    i = robot.body_names.index("hand_palm_link")
-    return pos[i], rot[i]
-
-
-# --------------------------------------------------------------------------- clearances
+GROUP_ROBOT, GROUP_HAND, GROUP_CARRIED = 0, 1, 2
+"""``SphereModel.group``: the robot's spheres off the hand, the hand's, a carried object's."""
 
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class Clearances:
-    """Every checked clearance of one configuration [m]; negative means penetration."""
+class SphereModel:
+    """Every sphere the kernel checks, on its body: the robot's, then a carried object's (on
+    the palm), and every checked sphere pair once, as a padded partner table. Build it on the
+    host with ``sphere_model``."""
 
-    robot_scene: Float[Array, "S O"]
-    """Robot sphere s against obstacle o (+inf where the pair is not checked)."""
-    self_pairs: Float[Array, " P"]
-    """The robot's checked sphere pairs (``robot.self_pairs``)."""
-    object_scene: Float[Array, "K O"]
-    """Carried-object sphere against obstacle (empty when nothing is carried)."""
-    object_robot: Float[Array, "K S"]
-    """Carried-object sphere against robot sphere (+inf for the hand that holds it)."""
+    body: Int[Array, " S"]
+    """Index into ``robot.body_names`` of each sphere's body."""
+    center: Float[Array, "S 3"]
+    """Sphere centres in their bodies' frames [m]."""
+    radius: Float[Array, " S"]
+    """Sphere radii [m]."""
+    group: Int[Array, " S"]
+    """``GROUP_ROBOT``, ``GROUP_HAND`` (on ``RobotSpheres.hand_links``) or ``GROUP_CARRIED``."""
+    skip_planes: Bool[Array, " S"]
+    """Spheres not checked against planes (the base on the floor)."""
+    partner: Int[Array, "S K"]
+    """Sphere pairs, as a padded partner table: row s lists the spheres paired with s."""
+    partner_valid: Bool[Array, "S K"]
+    """Which partner slots hold a pair."""
+    partner_needs_carry: Bool[Array, "S K"]
+    """Pairs with a carried sphere (checked only while carrying)."""
 
-    def minimum(self) -> Array:
-        """The smallest clearance of all."""
-        parts = [jnp.min(x, initial=jnp.inf) for x in dataclasses.astuple(self)]
-        return jnp.min(jnp.stack(parts))
 
-    def vector(self) -> Array:
-        """All clearances as one flat vector (unchecked pairs at +inf)."""
-        return jnp.concatenate([x.reshape(-1) for x in dataclasses.astuple(self)])
+def _balanced_owners(
+    pairs: list[tuple[int, int, bool]], num_spheres: int
+) -> list[list[tuple[int, bool]]]:
+    """Each pair listed under one of its two spheres, so that the longest list (the width of
+    the padded partner table, i.e. the pair work per evaluation) is short: greedily, then
+    pairs moved off the longest lists while that shortens them."""
+    lists: list[list[tuple[int, bool]]] = [[] for _ in range(num_spheres)]
+    for i, j, needs in pairs:
+        owner, other = (i, j) if len(lists[i]) <= len(lists[j]) else (j, i)
+        lists[owner].append((other, needs))
+    moved = True
+    while moved:
+        moved = False
+        width = max((len(x) for x in lists), default=0)
+        for s in range(num_spheres):
+            if len(lists[s]) < width:
+                continue
+            for k, (other, needs) in enumerate(lists[s]):
+                if len(lists[other]) + 1 < width:
+                    lists[other].append((s, needs))
+                    del lists[s][k]
+                    moved = True
+                    break
+    return lists
 
 
-def _clearances_one(
+def sphere_model(
+    spheres: RobotSpheres,
     robot: Robot,
-    q: Array,
-    aux: Array,
-    obstacles: Obstacles,
-    carried: SphereSet | None,
-) -> Clearances:
-    centers, radii = _spheres_one(robot, q, aux)
-    robot_scene = sphere_obstacle_clearance(centers, radii, obstacles)
-    # links that never touch planes (the base drives on the floor)
-    robot_scene = jnp.where(
-        robot.sphere_skip_planes[:, None] & obstacles.is_plane[None, :], jnp.inf, robot_scene
-    )
-    i, j = robot.self_pairs[:, 0], robot.self_pairs[:, 1]
-    self_pairs = sphere_pair_clearance(centers[i], radii[i], centers[j], radii[j])
-    if carried is None:
-        k = 0
-        object_scene = jnp.zeros((k, len(obstacles)), dtype=centers.dtype)
-        object_robot = jnp.zeros((k, centers.shape[0]), dtype=centers.dtype)
-    else:
-        palm_pos, palm_rot = palm_pose_one(robot, q, aux)
-        obj_centers = palm_pos + carried.center @ palm_rot.T
-        object_scene = sphere_obstacle_clearance(obj_centers, carried.radius, obstacles)
-        object_robot = sphere_pair_clearance(
-            obj_centers[:, None, :], carried.radius[:, None], centers[None, :, :], radii[None, :]
-        )
-        object_robot = jnp.where(robot.sphere_holds_object[None, :], jnp.inf, object_robot)
-    return Clearances(robot_scene, self_pairs, object_scene, object_robot)
-
-
-@jax.jit
-def clearances(
-    robot: Robot,
-    q: Float[Array, "*batch N"],
-    obstacles: Obstacles,
     carried: SphereSet | None = None,
-    aux: Float[Array, "*batch A"] | None = None,
-) -> Clearances:
-    """Every checked clearance for configurations of any batch shape."""
-    return _batched(lambda r, qq, aa: _clearances_one(r, qq, aa, obstacles, carried))(robot, q, aux)
+    palm_frame: str = "hand_palm_link",
+) -> SphereModel:
+    """The robot's spheres and a carried object's (``carried``, in the frame of the body
+    ``palm_frame``), with every checked pair: the robot's self pairs, and each carried sphere
+    against each robot sphere off the hand (host-side)."""
+    body = np.asarray(spheres.body)
+    num_robot = len(body)
+    center = np.asarray(spheres.center)
+    radius = np.asarray(spheres.radius)
+    hand = np.asarray(spheres.in_hand)
+    group = np.where(hand, GROUP_HAND, GROUP_ROBOT)
+    skip = np.asarray(spheres.skip_planes)
+    pairs = [(int(i), int(j), False) for i, j in np.asarray(spheres.self_pairs)]
+    if carried is not None and carried.radius.shape[0]:
+        if palm_frame not in robot.body_names:
+            raise FrameNotFoundError("palm body", palm_frame, robot.body_names)
+        palm = robot.body_names.index(palm_frame)
+        k = carried.radius.shape[0]
+        body = np.concatenate([body, np.full(k, palm)])
+        center = np.concatenate([center, np.asarray(carried.center)])
+        radius = np.concatenate([radius, np.asarray(carried.radius)])
+        group = np.concatenate([group, np.full(k, GROUP_CARRIED)])
+        skip = np.concatenate([skip, np.zeros(k, bool)])
+        pairs += [
+            (s, num_robot + o, True) for o in range(k) for s in range(num_robot) if not hand[s]
+        ]
+    lists = _balanced_owners(pairs, len(body))
+    width = max(1, max(len(x) for x in lists))
+    partner = np.zeros((len(body), width), np.int32)
+    valid = np.zeros((len(body), width), bool)
+    needs_carry = np.zeros((len(body), width), bool)
+    for s, items in enumerate(lists):
+        for k, (other, needs) in enumerate(items):
+            partner[s, k], valid[s, k], needs_carry[s, k] = other, True, needs
+    return SphereModel(
+        body=jnp.asarray(body.astype(np.int32)),
+        center=jnp.asarray(center),
+        radius=jnp.asarray(radius),
+        group=jnp.asarray(group.astype(np.int32)),
+        skip_planes=jnp.asarray(skip),
+        partner=jnp.asarray(partner),
+        partner_valid=jnp.asarray(valid),
+        partner_needs_carry=jnp.asarray(needs_carry),
+    )
 
 
-# --------------------------------------------------------------------------- penalties
+def sphere_centres(
+    spheres: SphereModel | RobotSpheres, pos: Float[Array, "B 3"], rot: Float[Array, "B 3 3"]
+) -> Float[Array, "S 3"]:
+    """World centres of spheres from their bodies' world poses (``forward_kinematics``)."""
+    body, local = spheres.body, spheres.center
+    rot_s = rot[body]
+    # R @ c written out: an einsum over 3x3 blocks is a batched dot, which XLA:CPU neither
+    # fuses nor vectorises well; three multiply-adds fuse with their neighbours
+    offset = rot_s[..., 0] * local[:, None, 0] + rot_s[..., 1] * local[:, None, 1]
+    return pos[body] + offset + rot_s[..., 2] * local[:, None, 2]
+
+
+# --------------------------------------------------------------------------- what is checked
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class CollisionCheck:
+    """What one evaluation of the kernel checks: spheres, obstacles, and which of their pairs.
+    Build it with ``collision_check`` (a problem's check point) or ``check_everything``."""
+
+    spheres: SphereModel
+    """The spheres and their partner table."""
+    obstacles: Obstacles
+    """The obstacles."""
+    obstacle_mask: Bool[Array, "S O"]
+    """Sphere s is checked against obstacle o."""
+    pair_mask: Bool[Array, "S K"]
+    """Partner slot (s, k) holds a checked sphere pair."""
+
+
+def collision_check(
+    spheres: SphereModel,
+    obstacles: Obstacles,
+    robot_active: Bool[Array, " O"],
+    hand_active: Bool[Array, " O"],
+    carried_active: Bool[Array, " O"],
+    carrying: Bool[Array, ""],
+) -> CollisionCheck:
+    """The masks, from the obstacles each sphere group sees (the robot's spheres off the hand,
+    the hand's, the carried object's: the latter only while ``carrying``): a sphere against an
+    obstacle of its group that is active in the scene, unless the obstacle is a plane and the
+    sphere skips planes; every pair of the partner table, those with a carried sphere only
+    while ``carrying``."""
+    active = jnp.stack([robot_active, hand_active, carried_active & carrying])
+    obstacle = active[spheres.group] & ~(spheres.skip_planes[:, None] & obstacles.is_plane[None])
+    obstacle = obstacle & obstacles.active[None]
+    pair = spheres.partner_valid & (~spheres.partner_needs_carry | carrying)
+    return CollisionCheck(spheres, obstacles, obstacle_mask=obstacle, pair_mask=pair)
+
+
+def check_everything(spheres: SphereModel, obstacles: Obstacles) -> CollisionCheck:
+    """The reference check: every active obstacle against every sphere (planes skipped where
+    the spheres ask), every pair of the partner table (a carried object is carried)."""
+    active = obstacles.active
+    return collision_check(spheres, obstacles, active, active, active, jnp.asarray(True))
+
+
+# --------------------------------------------------------------------------- the kernel
 
 
 def hinge(clearance: Array, margin: Array | float) -> Array:
@@ -358,47 +579,269 @@ def smooth_hinge(clearance: Array, margin: Array | float, width: Array | float =
     return jnp.where(x <= 0.0, 0.0, jnp.where(x < width, x * x / (2.0 * width), x - 0.5 * width))
 
 
+def _aux(robot: Robot, aux: Array | None) -> Array:
+    return robot.aux_default if aux is None else aux
+
+
+def _distances(centres: Array, radius: Array, obstacles: Obstacles, own, partners, own_radius):
+    """Of some spheres (centres ``own`` (n, 3), radii ``own_radius``, partner rows ``partners``
+    (n, K)): their clearances to every obstacle (n, O) with the gradients (n, O, 3), and to
+    their partners (n, K) with the unit directions from the partners (n, K, 3), given every
+    sphere's ``centres`` and ``radius``."""
+    d, grad = box_distance_and_gradient(own, obstacles)
+    # coordinate by coordinate (as in box_distance_and_gradient): one fused loop
+    dist, u = _pair_distance([own[:, None, i] - centres[:, i][partners] for i in range(3)])
+    return d - own_radius[:, None], grad, dist - own_radius[:, None] - radius[partners], u
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class CheckedDistances:
+    """Every checked clearance of one configuration [m] (negative: penetration), +inf where a
+    pair is not checked."""
+
+    obstacle: Float[Array, "S O"]
+    """Sphere s against obstacle o."""
+    pair: Float[Array, "S K"]
+    """Sphere s against its partner in slot k (``SphereModel.partner``)."""
+
+    def minimum(self) -> Float[Array, ""]:
+        """The smallest checked clearance (no margin subtracted)."""
+        return jnp.minimum(jnp.min(self.obstacle), jnp.min(self.pair))
+
+
+def checked_distances(
+    robot: Robot,
+    check: CollisionCheck,
+    q: Float[Array, " N"],
+    aux: Float[Array, " A"] | None = None,
+) -> CheckedDistances:
+    """Every clearance ``check`` checks at one configuration [m]; ``.minimum()`` is the
+    smallest."""
+    model = check.spheres
+    centres = sphere_centres(model, *_fk_one(robot, q, _aux(robot, aux)))
+    d, _, d_pair, _ = _distances(centres, model.radius, check.obstacles, centres, model.partner,
+                                 model.radius)  # fmt: skip
+    return CheckedDistances(
+        obstacle=jnp.where(check.obstacle_mask, d, jnp.inf),
+        pair=jnp.where(check.pair_mask, d_pair, jnp.inf),
+    )
+
+
+def _body_jacobians(robot: Robot, q: Array, aux: Array) -> tuple[Array, Array, Array, Array]:
+    """Bodies' world positions (B, 3) and rotations (B, 3, 3), and the Jacobians of their
+    origins' positions (B, 3, N) and of their angular velocities (B, 3, N): a point p fixed
+    to body b moves with ``dp/dq = jv[b] + jw[b] x (p - pos[b])``."""
+
+    def fk(x):
+        poses = _fk_one(robot, x, aux)
+        return poses, poses
+
+    (dpos, drot), (pos, rot) = jax.jacfwd(fk, has_aux=True)(q)
+    return pos, rot, dpos, angular_jacobian(rot, drot)
+
+
+def _generalised_force(force: Array, point: Array, body: Array, pos, jv, jw) -> Array:
+    """``force . dpoint/dq`` (..., N) for each force (..., 3) acting at a point (..., 3) fixed
+    to a body (...,): the force's virtual work, from the body's linear and angular Jacobians
+    and the moment about its origin, written out coordinate by coordinate (no per-point
+    Jacobians gathered, no batched dots)."""
+    f = [force[..., i] for i in range(3)]
+    lever = [point[..., i] - pos[body, i] for i in range(3)]
+    moment = _cross(lever, f)
+    jv_b, jw_b = jv[body], jw[body]  # (..., 3, N)
+    return sum(f[i][..., None] * jv_b[..., i, :] + moment[i][..., None] * jw_b[..., i, :]
+               for i in range(3))  # fmt: skip
+
+
+def _collision_terms(robot, check, q, margin, aux, budgets):
+    """The rows of one configuration and, when ``budgets`` = (jacobian_rows, jacobian_pairs)
+    is given, their Jacobian (else None)."""
+    model, obstacles = check.spheres, check.obstacles
+    aux = _aux(robot, aux)
+    if budgets is not None:
+        pos, rot, jv, jw = _body_jacobians(robot, q, aux)
+        body_motion = (pos, jv, jw)  # what _generalised_force needs of the bodies
+    else:
+        pos, rot = _fk_one(robot, q, aux)
+    centres = sphere_centres(model, pos, rot)
+    radius = model.radius
+
+    def hinges(own, partners, own_radius, obstacle_mask, pair_mask):
+        """Obstacle and pair hinges of some spheres, and what their gradients need."""
+        d, grad, d_pair, u = _distances(centres, radius, obstacles, own, partners, own_radius)
+        h = jnp.where(obstacle_mask, hinge(d, margin), 0.0)
+        return grad, h, u, jnp.where(pair_mask, hinge(d_pair, margin), 0.0)
+
+    _, h, _, hp = hinges(centres, model.partner, radius, check.obstacle_mask, check.pair_mask)
+    rows = _safe_sqrt(jnp.sum(h**2, axis=1) + jnp.sum(hp**2, axis=1))
+    if budgets is None:
+        return rows, None
+    jacobian_rows, jacobian_pairs = budgets
+    k = min(jacobian_rows, rows.shape[0])
+    _, sel = jax.lax.top_k(rows, k)
+    partners = model.partner[sel]
+    obstacle_mask, pair_mask = check.obstacle_mask[sel], check.pair_mask[sel]
+    g, h, u, hp = hinges(centres[sel], partners, radius[sel], obstacle_mask, pair_mask)
+    body = model.body
+    a_vec = -jnp.sum(h[..., None] * g, axis=1)  # d(row^2 / 2)/d centre_s from obstacles
+    grad = _generalised_force(a_vec, centres[sel], body[sel], *body_motion)
+    # pairs: only the jacobian_pairs largest hinges of the selected rows (few pairs are within
+    # the margin at once; the others have zero gradient)
+    num_pairs = min(jacobian_pairs, hp.size)
+    _, top = jax.lax.top_k(hp.reshape(-1), num_pairs)
+    row, slot = top // hp.shape[1], top % hp.shape[1]
+    b_vec = -hp[row, slot][:, None] * u[row, slot]  # d(row^2 / 2)/d centre_s (minus partner)
+    own, other = sel[row], partners[row, slot]
+    pair_grad = _generalised_force(b_vec, centres[own], body[own], *body_motion)
+    pair_grad = pair_grad - _generalised_force(b_vec, centres[other], body[other], *body_motion)
+    grad = grad.at[row].add(pair_grad)
+    jac_sel = grad / jnp.where(rows[sel] > 0, rows[sel], 1.0)[:, None]
+    jac = jnp.zeros((rows.shape[0], q.shape[0]), q.dtype).at[sel].set(jac_sel)
+    return rows, jac
+
+
+def collision_rows(
+    robot: Robot,
+    check: CollisionCheck,
+    q: Float[Array, " N"],
+    margin: Float[Array, ""] | float,
+    aux: Float[Array, " A"] | None = None,
+) -> Float[Array, " S"]:
+    """One row per sphere: ``sqrt`` of the summed squared hinges of its checked pairs (its
+    obstacles and its partner slots); all zero iff every checked pair is clear by ``margin``
+    [m]."""
+    return _collision_terms(robot, check, q, margin, aux, None)[0]
+
+
+def collision_rows_and_jacobian(
+    robot: Robot,
+    check: CollisionCheck,
+    q: Float[Array, " N"],
+    margin: Float[Array, ""] | float,
+    jacobian_rows: int = 16,
+    jacobian_pairs: int = 32,
+    aux: Float[Array, " A"] | None = None,
+) -> tuple[Float[Array, " S"], Float[Array, "S N"]]:
+    """The rows and their Jacobian w.r.t. q, in closed form: each hinge's force (the distance
+    gradient times the hinge) and its moment through the bodies' linear and angular Jacobians,
+    no differentiation through the distances.
+
+    Only the ``jacobian_rows`` largest rows get a Jacobian (the others are left zero), from
+    their obstacle hinges and their ``jacobian_pairs`` largest sphere-pair hinges: a row or
+    hinge is zero, with zero gradient, unless its pair is within the margin, and few are at
+    once, so this keeps the exact Gauss-Newton terms (exact while the budgets cover every
+    nonzero hinge) at a fraction of the cost."""
+    return _collision_terms(robot, check, q, margin, aux, (jacobian_rows, jacobian_pairs))
+
+
+# --------------------------------------------------------------------------- reference path
+
+
+def _robot_spheres_one(robot: Robot, q: Array, aux: Array, spheres: RobotSpheres):
+    return sphere_centres(spheres, *_fk_one(robot, q, aux)), spheres.radius
+
+
+_robot_spheres = jax.jit(_batched(_robot_spheres_one))
+
+
+def robot_spheres(
+    robot: Robot,
+    spheres: RobotSpheres,
+    q: Float[Array, "*batch N"],
+    aux: Float[Array, "*batch A"] | None = None,
+) -> tuple[Float[Array, "*batch S 3"], Float[Array, "*batch S"]]:
+    """World centres and radii of the robot's collision spheres."""
+    return _robot_spheres(robot, q, aux, spheres)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Clearances:
+    """Every checked clearance of one configuration [m]; negative means penetration."""
+
+    robot_scene: Float[Array, "S O"]
+    """Robot sphere s against obstacle o (+inf where the pair is not checked)."""
+    self_pairs: Float[Array, " P"]
+    """The robot's checked sphere pairs (``RobotSpheres.self_pairs``)."""
+    object_scene: Float[Array, "K O"]
+    """Carried-object sphere against obstacle (empty when nothing is carried)."""
+    object_robot: Float[Array, "K S"]
+    """Carried-object sphere against robot sphere (+inf for the hand that holds it)."""
+
+    def minimum(self) -> Array:
+        """The smallest clearance of all."""
+        parts = [jnp.min(x, initial=jnp.inf) for x in dataclasses.astuple(self)]
+        return jnp.min(jnp.stack(parts))
+
+
+def _reference_slots(spheres: RobotSpheres, model: SphereModel) -> np.ndarray:
+    """Where each partner slot of ``model`` goes in the pairs of ``Clearances``, flat: the self
+    pairs in ``spheres.self_pairs`` order, then carried sphere k against robot sphere s at
+    ``P + k S + s``; padding slots point past the end (host-side)."""
+    num_robot, num_self = spheres.radius.shape[0], spheres.self_pairs.shape[0]
+    end = num_self + (model.radius.shape[0] - num_robot) * num_robot
+    index = {tuple(sorted(map(int, p))): n for n, p in enumerate(np.asarray(spheres.self_pairs))}
+    partner, valid = np.asarray(model.partner), np.asarray(model.partner_valid)
+    needs_carry = np.asarray(model.partner_needs_carry)
+    slots = np.full(partner.shape, end, np.int32)
+    for s, k in zip(*np.nonzero(valid), strict=True):
+        i, j = sorted((int(s), int(partner[s, k])))
+        slots[s, k] = (
+            num_self + (j - num_robot) * num_robot + i if needs_carry[s, k] else index[i, j]
+        )
+    return slots
+
+
+@jax.jit
+@_batched
+def _clearances(robot, q, aux, spheres, model, slots, obstacles) -> Clearances:
+    checked = checked_distances(robot, check_everything(model, obstacles), q, aux)
+    d, d_pair = checked.obstacle, checked.pair
+    num_robot, num_self = spheres.radius.shape[0], spheres.self_pairs.shape[0]
+    num_carried = model.radius.shape[0] - num_robot
+    flat = jnp.full(num_self + num_carried * num_robot, jnp.inf, d_pair.dtype)
+    flat = flat.at[slots].set(d_pair, mode="drop")
+    return Clearances(
+        robot_scene=d[:num_robot],
+        self_pairs=flat[:num_self],
+        object_scene=d[num_robot:],
+        object_robot=flat[num_self:].reshape(num_carried, num_robot),
+    )
+
+
+def clearances(
+    robot: Robot,
+    spheres: RobotSpheres,
+    q: Float[Array, "*batch N"],
+    obstacles: Obstacles,
+    carried: SphereSet | None = None,
+    aux: Float[Array, "*batch A"] | None = None,
+) -> Clearances:
+    """Every checked clearance for configurations of any batch shape, by pair kind: the
+    kernel's ``checked_distances`` with everything checked (``check_everything``)."""
+    model = sphere_model(spheres, robot, carried)
+    slots = jnp.asarray(_reference_slots(spheres, model))
+    return _clearances(robot, q, aux, spheres, model, slots, obstacles)
+
+
 def collision_residual_one(
     robot: Robot,
+    check: CollisionCheck,
     q: Float[Array, " N"],
-    obstacles: Obstacles,
     margin: Array | float,
-    carried: SphereSet | None = None,
     aux: Array | None = None,
     smooth: bool = False,
 ) -> Float[Array, " R"]:
-    """Hinge residual of every checked pair of one configuration, one flat vector [m]. Its
-    squared norm is the collision penalty; all zero iff every pair is clear by ``margin``."""
-    aux = robot.aux_default if aux is None else aux
-    c = _clearances_one(robot, q, aux, obstacles, carried).vector()
+    """Hinge residual of every pair of one configuration, one flat vector [m]: of the kernel's
+    ``checked_distances`` (sphere-obstacle pairs, then the partner slots; unchecked ones are
+    zero; pass ``check_everything`` for the whole model). Its squared norm is the collision
+    penalty, the summed squares of ``collision_rows``; all zero iff every checked pair is clear
+    by ``margin``."""
+    checked = checked_distances(robot, check, q, aux)
+    c = jnp.concatenate([checked.obstacle.reshape(-1), checked.pair.reshape(-1)])
     c = jnp.where(jnp.isfinite(c), c, 1e3)  # unchecked pairs: far away, zero residual, finite grads
     return smooth_hinge(c, margin) if smooth else hinge(c, margin)
-
-
-def collision_residual_per_sphere_one(
-    robot: Robot,
-    q: Float[Array, " N"],
-    obstacles: Obstacles,
-    margin: Array | float,
-    carried: SphereSet | None = None,
-    aux: Array | None = None,
-) -> Float[Array, " R"]:
-    """The same penalty folded per sphere: r_s = sqrt(sum of squared hinges of sphere s), one
-    entry per robot sphere and carried sphere (self pairs are charged to their first sphere).
-    ``sum(r_s^2)`` equals ``sum(collision_residual_one^2)``; far fewer rows for the solver."""
-    aux = robot.aux_default if aux is None else aux
-    c = _clearances_one(robot, q, aux, obstacles, carried)
-
-    def sq(x):
-        x = jnp.where(jnp.isfinite(x), x, 1e3)
-        return hinge(x, margin) ** 2
-
-    per_sphere = jnp.sum(sq(c.robot_scene), axis=1)
-    per_sphere = per_sphere.at[robot.self_pairs[:, 0]].add(sq(c.self_pairs))
-    rows = [per_sphere]
-    if c.object_scene.shape[0]:
-        rows.append(jnp.sum(sq(c.object_scene), axis=1) + jnp.sum(sq(c.object_robot), axis=1))
-    return _safe_sqrt(jnp.concatenate(rows))
 
 
 # --------------------------------------------------------------------------- carried objects
@@ -413,12 +856,3 @@ def attach_object(
     p, rot = (np.asarray(x, dtype=np.float64) for x in T_palm_object)
     centers = np.asarray(spheres_in_object.center) @ rot.T + p
     return SphereSet(center=jnp.asarray(centers), radius=jnp.asarray(spheres_in_object.radius))
-
-
-def sphere_indices_of_links(robot: Robot, links: tuple[str, ...]) -> Int[Array, " K"]:
-    """Indices of the robot spheres on the named links."""
-    for link in links:
-        if link not in robot.body_names:
-            raise FrameNotFoundError("link", link, robot.body_names)
-    ids = [robot.body_names.index(link) for link in links]
-    return jnp.asarray(np.flatnonzero(np.isin(np.asarray(robot.sphere_body), ids)))

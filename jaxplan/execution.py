@@ -36,6 +36,8 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from ._pytree import static_field as _static
+from .choices import MODES
+from .config import CLOSE_TIME_S, GRASP_SPEED, OPEN_TIME_S, SETTLE_TIME_S
 from .errors import ConfigurationError, choose
 from .kinematics import Robot, frame_pose
 from .timing import (
@@ -48,27 +50,12 @@ from .timing import (
 )
 from .timing import time_parameterize as _time_parameterize
 
-MODES = ("one-step", "two-step")
 GRIPPER_OPEN = 1.24
 """``hand_motor_joint`` command of the open gripper [rad] (the start keyframe's; 0.137 m pads)."""
 GRIPPER_CLOSED = -0.798
 """``hand_motor_joint`` command to grasp [rad]: the joint's lower limit, so the pads squeeze the
 object with the actuator's force limit (``forcerange`` 2.5 N m, about 23 N per pad) whatever its
 width, as the HSR's grasp-with-effort command does."""
-CLOSE_TIME_S = 0.5
-"""Time the gripper needs to close on an object from open and build up its grip [s] (the
-two-step dwell at the pick): on the default scene's pick both pads touch the object and the
-gripper motor has stopped (the grip is built) within it, in MuJoCo
-(``tests/test_rollout.py::test_gripper_closes_and_grips_within_the_two_step_dwell``)."""
-OPEN_TIME_S = 0.4
-"""Time the gripper needs to open off a held object [s]: the robot holds still at the place."""
-SETTLE_TIME_S = 0.6
-"""Extra simulated time after the place is complete, to check that the object is at rest [s]."""
-GRASP_SPEED = 0.005
-"""Default one-step bound on the palm speed at the pick [m/s]. The gripper needs up to
-``CLOSE_TIME_S`` to close and grip, and the timing bounds the speed at the pick waypoint only,
-so the palm keeps accelerating while the pads close: on the default scene 0.005 m/s holds the
-object and an unbounded grasp pushes it (``tests/test_rollout.py::test_grasp_too_fast_to_hold_fails_and_is_not_selected``)."""
 
 
 @jax.tree_util.register_dataclass

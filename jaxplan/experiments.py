@@ -25,7 +25,7 @@ Timing: the first call of a planner configuration compiles it (tens of seconds o
 ``warmup=True`` (the default) each configuration is first planned once, untimed and not stored,
 on the first task whose trial is still to run, so that the stored planning times are warm ones.
 
-The planner is injectable (``planner=``, default ``jaxplan.planner.plan``): anything called as
+The planner is injectable (``planner=``, default ``jaxplan.plan``): anything called as
 ``planner(scene, mode=..., num_seeds=..., key=..., config=...)`` that returns a ``Plan``-like
 object (``success``, ``planning_time_s``, ``status``, ``best``, ``path_length()``,
 ``best_waypoints``; ``execution_time_s`` is read when present and not None, the simulated
@@ -40,7 +40,6 @@ import hashlib
 import inspect
 import io
 import json
-import math
 import os
 import re
 import sys
@@ -51,16 +50,12 @@ from typing import Any
 
 import numpy as np
 
+from .choices import AXES, MODES, SOLVERS
+from .config import PlanConfig
 from .errors import ConfigurationError, choose
-from .planner import MODES, PlanConfig
-from .results import atomic_output, run_metadata, write_json_atomic
+from .results import atomic_output, jsonable, run_metadata, write_json_atomic
 from .solver import Status
 
-AXES = ("seeds", "solver", "waypoints", "interp")
-"""Sweep axes: ``num_seeds``; the solver's inner method; one-step waypoints T (pick at T // 2);
-collision check points between waypoints (``PlanConfig.interp_points``)."""
-SOLVERS = ("gauss-newton", "lbfgs")
-"""Values of the ``solver`` axis (``SolverConfig.inner``)."""
 MAX_SEEDS = 4096
 """Largest value of the ``seeds`` axis."""
 RESULTS_ROOT = Path("results")
@@ -160,30 +155,10 @@ def png_metadata(meta: Mapping[str, Any], **extra: Any) -> dict[str, str]:
     return out
 
 
-def _jsonable(value: Any) -> Any:
-    """Plain JSON values of dataclasses, numpy scalars and arrays, tuples; NaN and inf -> None."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.ndarray) or hasattr(value, "__array__"):
-        return _jsonable(np.asarray(value).tolist())
-    if value is None or isinstance(value, str):
-        return value
-    return str(value)
-
-
 def config_record(config: PlanConfig) -> dict[str, Any]:
-    """``PlanConfig`` (solver settings included) as plain JSON values."""
-    return _jsonable(config)
+    """``PlanConfig`` as its flat record (``PlanConfig.to_record``) in plain JSON values: the
+    same record, and so the same trial keys, as runs made before the config was layered."""
+    return jsonable(config.to_record())
 
 
 # --------------------------------------------------------------------------- the trial store
@@ -192,7 +167,7 @@ def config_record(config: PlanConfig) -> dict[str, Any]:
 def trial_key(settings: Mapping[str, Any], label: str = "") -> str:
     """A stable key for a trial: ``label`` (made file-name safe) and the first 16 hex digits of
     the SHA-256 of the settings as canonical JSON (sorted keys)."""
-    canonical = json.dumps(_jsonable(settings), sort_keys=True, separators=(",", ":"))
+    canonical = json.dumps(jsonable(settings), sort_keys=True, separators=(",", ":"))
     digest = hashlib.sha256(canonical.encode()).hexdigest()[:16]
     safe = re.sub(r"[^A-Za-z0-9_.=+-]+", "_", label).strip("_.")
     return f"{safe}-{digest}" if safe else digest
@@ -221,7 +196,7 @@ class TrialStore:
 
     def put(self, key: str, record: Mapping[str, Any]) -> Path:
         """Store a trial atomically (``record`` gets its ``key``)."""
-        return write_json_atomic(self.path(key), _jsonable({**record, "key": key}))
+        return write_json_atomic(self.path(key), jsonable({**record, "key": key}))
 
     def keys(self) -> list[str]:
         """Keys of every stored trial (of any settings), sorted."""
@@ -334,7 +309,7 @@ def _scene_name(scene) -> str:
 
 
 def _default_planner() -> Planner:
-    from .planner import plan
+    from .pipeline import plan
 
     return plan
 
@@ -449,16 +424,14 @@ def sweep_setting(
     if axis == "seeds":
         return base_config, int(value)
     if axis == "solver":
-        return dataclasses.replace(
-            base_config, solver=dataclasses.replace(base_config.solver, inner=value)
+        return base_config.replace(
+            solver=dataclasses.replace(base_config.solver, inner=value)
         ), num_seeds
     if axis == "waypoints":
         if mode == "two-step":
-            return dataclasses.replace(base_config, two_step_waypoints=value // 2), num_seeds
-        return dataclasses.replace(
-            base_config, num_waypoints=value, pick_waypoint=value // 2
-        ), num_seeds
-    return dataclasses.replace(base_config, interp_points=value), num_seeds
+            return base_config.replace(two_step_waypoints=value // 2), num_seeds
+        return base_config.replace(num_waypoints=value, pick_waypoint=value // 2), num_seeds
+    return base_config.replace(interp_points=value), num_seeds
 
 
 SWEEP_COLUMNS = (
@@ -557,7 +530,7 @@ def run_sweep(
         mode: ``one-step`` or ``two-step``.
         num_seeds: seeds per plan for the axes other than ``seeds``.
         key: the planner's random key (the same for every trial).
-        planner: the planning function (default ``jaxplan.planner.plan``).
+        planner: the planning function (default ``jaxplan.plan``).
         base_scene: the scene the tasks randomise (default the built-in scene).
         warmup: plan each value once before its first timed trial (compilation excluded).
         progress: ``progress(done, total, message)`` per trial (default: lines on stderr).
@@ -685,15 +658,15 @@ def _write_sweep_outputs(directory, spec, trials, records, meta) -> dict[str, An
         },
         "meta": dict(meta),
     }
-    write_json_atomic(directory / "summary.json", _jsonable(summary))
+    write_json_atomic(directory / "summary.json", jsonable(summary))
     csv_meta = {
         **meta,
         "experiment": f"sweep over {spec['axis']}",
         "tasks": " ".join(map(str, spec["tasks"])),
     }
-    write_csv_atomic(directory / "summary.csv", _jsonable(rows), SWEEP_COLUMNS, csv_meta)
+    write_csv_atomic(directory / "summary.csv", jsonable(rows), SWEEP_COLUMNS, csv_meta)
     trial_rows = [_trial_row(t, records[t.key]) for t in trials if t.key in records]
-    write_csv_atomic(directory / "trials.csv", _jsonable(trial_rows), TRIAL_COLUMNS, csv_meta)
+    write_csv_atomic(directory / "trials.csv", jsonable(trial_rows), TRIAL_COLUMNS, csv_meta)
     return summary
 
 
@@ -834,20 +807,14 @@ def planner_accepts_task(planner: Planner) -> bool:
 
 def perceive_scene(scene, seed: int = 0) -> tuple[dict[str, Any], Any]:
     """Model the scene once by perception, with sensor noise from ``seed``: the planner's task
-    (``jaxplan.planner.perceived_task``: obstacles, grasps and supports from the head camera's
-    depth frames, the true task attached for verification; where the planner has none, the
-    perception module's ``PerceivedTask``) and a JSON record of it, with the perceived pick
-    object's error against the simulator's ground truth (for the record only)."""
-    from . import planner as planner_module
+    (``jaxplan.perception.perceived_task``: obstacles, grasps and supports from the head
+    camera's depth frames, the true task attached for verification) and a JSON record of it,
+    with the perceived pick object's error against the simulator's ground truth (for the record
+    only)."""
+    from .perception import perceived_task
 
     start = time.perf_counter()
-    make_task = getattr(planner_module, "perceived_task", None)
-    if make_task is not None:
-        task = make_task(scene, seed)
-    else:
-        from .perception import perceive, perceived_task
-
-        task = perceived_task(perceive(scene, seed))
+    task = perceived_task(scene, seed)
     elapsed = time.perf_counter() - start
     obstacles = task.obstacles
     names = list(obstacles.names)
@@ -928,7 +895,7 @@ def run_paper_experiment(
         modes: the modes to run (default both).
         scene: the scene (default the built-in one).
         first_key: planner key of trial 0.
-        planner: the planning function (default ``jaxplan.planner.plan``).
+        planner: the planning function (default ``jaxplan.plan``).
         perceiver: ``perceiver(scene, seed) -> (record, task)`` (default ``perceive_scene``).
         warmup: plan each mode once, untimed, before its first trial.
         progress: ``progress(done, total, message)`` per trial (default: lines on stderr).
@@ -960,7 +927,7 @@ def run_paper_experiment(
             perception_state["task"] = perceived
             write_json_atomic(
                 directory / "perception.json",
-                _jsonable({**record, "used_for_planning": with_task, "meta": meta}),
+                jsonable({**record, "used_for_planning": with_task, "meta": meta}),
             )
         return perception_state["task"]
 
@@ -1083,11 +1050,11 @@ def _write_paper_outputs(directory, spec, specs, records, meta) -> dict[str, Any
         },
         "meta": dict(meta),
     }
-    write_json_atomic(directory / "summary.json", _jsonable(summary))
+    write_json_atomic(directory / "summary.json", jsonable(summary))
     csv_meta = {**meta, "experiment": "paper", "variation": PAPER_VARIATION}
-    write_csv_atomic(directory / "summary.csv", _jsonable(rows), PAPER_COLUMNS, csv_meta)
+    write_csv_atomic(directory / "summary.csv", jsonable(rows), PAPER_COLUMNS, csv_meta)
     trial_rows = [_trial_row(t, records[t.key]) for t in specs if t.key in records]
-    write_csv_atomic(directory / "trials.csv", _jsonable(trial_rows), TRIAL_COLUMNS, csv_meta)
+    write_csv_atomic(directory / "trials.csv", jsonable(trial_rows), TRIAL_COLUMNS, csv_meta)
     return summary
 
 

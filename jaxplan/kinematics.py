@@ -16,18 +16,16 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 from collections.abc import Sequence
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, Float
 
 from ._pytree import static_field as _static
-from .assets import PLANNING_JOINTS, hsr_spheres, planner_limits
+from .assets import PLANNING_JOINTS, planner_limits
 from .errors import ConfigurationError, FrameNotFoundError
 
 _SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
@@ -93,18 +91,6 @@ class Robot:
     """Planner acceleration limit of each planning joint [m/s^2 or rad/s^2]."""
     aux_default: Float[Array, " A"]
     """Value of each auxiliary joint when no ``aux`` is given [m or rad]."""
-    sphere_body: Int[Array, " S"]
-    """Index into ``body_names`` of each collision sphere's link (``models/hsr/spheres.json``)."""
-    sphere_center: Float[Array, "S 3"]
-    """Collision sphere centres in their link frames [m]."""
-    sphere_radius: Float[Array, " S"]
-    """Collision sphere radii [m]."""
-    sphere_skip_planes: Bool[Array, " S"]
-    """Spheres not checked against planes (the base, which drives on the floor)."""
-    sphere_holds_object: Bool[Array, " S"]
-    """Spheres of the hand that holds a carried object (not checked against it)."""
-    self_pairs: Int[Array, "P 2"]
-    """Sphere index pairs checked for self-collision (from the link pairs that can meet)."""
 
     @property
     def num_q(self) -> int:
@@ -119,7 +105,6 @@ class Robot:
         planning_joints: Sequence[str] = PLANNING_JOINTS,
         qpos: np.ndarray | None = None,
         limits: dict[str, dict[str, float]] | None = None,
-        spheres: str | dict | None = "default",
     ) -> Robot:
         """Extract the subtree rooted at ``root_body`` of a compiled model.
 
@@ -131,8 +116,8 @@ class Robot:
                 ``aux_default`` (default: the model's ``qpos0``, e.g. pass a keyframe's qpos).
             limits: planner velocity/acceleration limits per planning joint (default:
                 ``models/hsr/limits.json``).
-            spheres: the collision-sphere model: a path to a ``spheres.json``, its parsed dict,
-                ``None`` for none, or ``"default"``: ``models/hsr/spheres.json`` where it exists.
+
+        The collision spheres are a separate pytree (``collision.RobotSpheres.from_file``).
         """
         body_names_all = [model.body(i).name for i in range(model.nbody)]
         if root_body not in body_names_all:
@@ -209,12 +194,10 @@ class Robot:
             q_lower.append(model.jnt_range[j, 0] if limited else -np.inf)
             q_upper.append(model.jnt_range[j, 1] if limited else np.inf)
 
-        body_names = tuple(body_names_all[b] for b in bodies)
-        sphere_fields = _sphere_fields(spheres, body_names)
         sites = [s for s in range(model.nsite) if model.site_bodyid[s] in local]
-        body_rot = np.stack([_quat_to_mat(model.body_quat[b]) for b in bodies])
+        body_rot = np.stack([quat_to_mat(model.body_quat[b]) for b in bodies])
         site_rot = (
-            np.stack([_quat_to_mat(model.site_quat[s]) for s in sites])
+            np.stack([quat_to_mat(model.site_quat[s]) for s in sites])
             if sites
             else np.zeros((0, 3, 3))
         )
@@ -249,7 +232,6 @@ class Robot:
             velocity_limit=f(np.array([limits[n]["velocity"] for n in planning_joints])),
             acceleration_limit=f(np.array([limits[n]["acceleration"] for n in planning_joints])),
             aux_default=f(np.array([aux_values[n] for n in aux_names])),
-            **sphere_fields,
         )
 
     def frame_names(self) -> tuple[str, ...]:
@@ -259,35 +241,6 @@ class Robot:
     def qpos_addresses(self, model: mujoco.MjModel) -> np.ndarray:
         """``qpos`` address in ``model`` of each of ``joint_names`` (for comparing with MuJoCo)."""
         return np.array([model.jnt_qposadr[model.joint(name).id] for name in self.joint_names])
-
-
-def _sphere_fields(spheres, body_names: tuple[str, ...]) -> dict[str, Array]:
-    """Robot fields of a sphere model (see ``scripts/make_spheres.py`` for the file format)."""
-    if isinstance(spheres, str) and spheres == "default":
-        path = hsr_spheres()
-        spheres = path if path.is_file() else None
-    if spheres is not None and not isinstance(spheres, dict):
-        spheres = json.loads(Path(spheres).read_text())
-    entries = [] if spheres is None else spheres["spheres"]
-    for entry in entries:
-        if entry["link"] not in body_names:
-            raise FrameNotFoundError("sphere link", entry["link"], body_names)
-    link = np.array([body_names.index(e["link"]) for e in entries], dtype=np.int32)
-    pairs = [] if spheres is None else [tuple(p) for p in spheres["self_collision_sphere_pairs"]]
-    skip = set(() if spheres is None else spheres.get("skip_planes", ()))
-    hand = set(() if spheres is None else spheres.get("hand_links", ()))
-    return {
-        "sphere_body": jnp.asarray(link),
-        "sphere_center": jnp.asarray(np.array([e["center"] for e in entries]).reshape(-1, 3)),
-        "sphere_radius": jnp.asarray(np.array([e["radius"] for e in entries], dtype=np.float64)),
-        "sphere_skip_planes": jnp.asarray(
-            np.array([e["link"] in skip for e in entries], dtype=bool)
-        ),
-        "sphere_holds_object": jnp.asarray(
-            np.array([e["link"] in hand for e in entries], dtype=bool)
-        ),
-        "self_pairs": jnp.asarray(np.array(pairs, dtype=np.int32).reshape(-1, 2)),
-    }
 
 
 def _frozen(values: np.ndarray):
@@ -326,9 +279,11 @@ def _is_descendant(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
     return False
 
 
-def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
+def quat_to_mat(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a (w, x, y, z) quaternion, normalised first."""
+    quat = np.asarray(quat, dtype=np.float64)
     mat = np.zeros(9)
-    mujoco.mju_quat2Mat(mat, np.asarray(quat, dtype=np.float64))
+    mujoco.mju_quat2Mat(mat, quat / np.linalg.norm(quat))
     return mat.reshape(3, 3)
 
 

@@ -31,8 +31,9 @@ frames and the robot's own kinematics (never the simulator's ground truth):
    (boxes or capsules) in the planner's ``Obstacles`` pytree; the pick object's entry is named
    ``pick_name`` (default: the scene's pick-object name, so the planner can exclude it as usual).
 
-``perceived_task(perception)`` gives what the planner's task needs (obstacles, grasps, carried
-object spheres, support names). Frames: world frame of the scene; units: metres, radians.
+``task_from_perception(perception, scene)`` gives the planner's ``Task`` (obstacles, grasps,
+carried object spheres, contact rule) from a perception; ``perceived_task(scene, seed)`` senses,
+perceives and attaches the scene's true task for verification. Frames: world frame of the scene; units: metres, radians.
 
 Limitations: only horizontal surfaces and the objects on the table are modelled; vertical
 structure (the shelf's side panels and back, table legs) and what is never seen from the head
@@ -53,8 +54,9 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from .collision import Obstacles, SphereSet, obstacles_from_entries, rounded_box
+from .contacts import ContactRules
 from .errors import ConfigurationError, JaxplanError
-from .grasps import Grasp, grasp_candidates
+from .grasps import grasp_candidates
 from .kinematics import Robot, forward_kinematics
 from .scene import Scene
 from .sensing import (
@@ -68,6 +70,7 @@ from .sensing import (
     sense,
 )
 from .spheres import Primitive, fit_spheres
+from .task import Task, resolve_task
 
 UP = np.array([0.0, 0.0, 1.0])
 """The world's vertical (the robot stands on a level floor)."""
@@ -309,34 +312,6 @@ class Perception:
     @property
     def top_rack(self) -> Surface | None:
         return self.racks[-1] if self.racks else None
-
-
-@dataclasses.dataclass(frozen=True)
-class PerceivedTask:
-    """What the planner needs for the task, from perception only (cf. ``planner.Task``)."""
-
-    obstacles: Obstacles
-    """The perceived scene; the pick object's entry has body name ``pick_object``."""
-    pick_object: str
-    """Name of the pick object's obstacle entry (and body name)."""
-    object_pos: np.ndarray
-    """(3,) perceived centre of the pick object [m]."""
-    object_rot: np.ndarray
-    """(3, 3) its principal axes (columns), vertical last."""
-    object_half: np.ndarray
-    """(3,) its half extents along those axes [m]."""
-    place_pos: np.ndarray
-    """(3,) where its centre goes (middle of the top rack) [m]."""
-    place_rot: np.ndarray
-    """(3, 3) place frame (+x into the rack, +z up)."""
-    grasps: tuple[Grasp, ...]
-    """``grasp_candidates`` for the perceived box (pick 3 cm from its centre towards the robot)."""
-    object_spheres: SphereSet
-    """Spheres covering the perceived box in its own frame (``object_pos``, ``object_rot``)."""
-    pick_support: str
-    """Obstacle the object stands on (the table)."""
-    place_support: str
-    """Obstacle it is placed on (the top rack)."""
 
 
 # --------------------------------------------------------------------------- cloud
@@ -909,10 +884,13 @@ def perceive(
     )
 
 
-def perceived_task(perception: Perception, max_protrusion: float = 0.02) -> PerceivedTask:
-    """The planner's inputs from a perception: obstacles, the pick box, the place pose, the grasps
-    (``grasps.grasp_candidates``), spheres covering the perceived box (``max_protrusion`` [m])
-    and the names of the supports. Raises ``PerceptionError`` when no rack was seen."""
+def task_from_perception(
+    perception: Perception, scene: Scene, max_protrusion: float = 0.02
+) -> Task:
+    """The planner's task from a perception alone: obstacles, the pick box, the place pose, the
+    grasps (``grasps.grasp_candidates``), spheres covering the perceived box (``max_protrusion``
+    [m]) and the contact rule (the table and the top rack as supports; the hand links of the
+    scene's robot). Raises ``PerceptionError`` when no rack was seen."""
     if perception.place_pos is None or perception.place_rot is None:
         raise PerceptionError(
             "no shelf rack was seen, so there is no place pose: add a view of the shelf"
@@ -932,16 +910,30 @@ def perceived_task(perception: Perception, max_protrusion: float = 0.02) -> Perc
         sample_spacing=0.005,
         grid_spacing=0.005,
     )
-    return PerceivedTask(
+    return Task(
+        scene=scene,
         obstacles=perception.obstacles,
-        pick_object=perception.pick_name,
+        grasps=tuple(grasps),
+        object_spheres=SphereSet(center=jnp.asarray(fit.centers), radius=jnp.asarray(fit.radii)),
+        contacts=ContactRules(
+            pick_object=perception.pick_name,
+            pick_support="table",
+            place_support=f"rack_{len(perception.racks) - 1}",
+            hand_links=scene.spheres.hand_links,
+        ),
         object_pos=obj.center.copy(),
         object_rot=obj.rot.copy(),
         object_half=half,
         place_pos=perception.place_pos.copy(),
         place_rot=perception.place_rot.copy(),
-        grasps=tuple(grasps),
-        object_spheres=SphereSet(center=jnp.asarray(fit.centers), radius=jnp.asarray(fit.radii)),
-        pick_support="table",
-        place_support=f"rack_{len(perception.racks) - 1}",
     )
+
+
+def perceived_task(scene: Scene, seed: int = 0) -> Task:
+    """The task as the robot's head camera sees it: obstacles, grasps and supports from a noisy
+    depth point cloud (noise from ``seed``), nothing from the scene file's poses, with the
+    scene's true task attached (``Task.truth``: verification and simulation run on the real
+    geometry). The pick object is recognised by its size (the scene file's box dimensions:
+    which object to fetch is the user's instruction, not a pose)."""
+    seen = perceive(scene, seed, pick_rule=matching_scene_object(scene))
+    return dataclasses.replace(task_from_perception(seen, scene), truth=resolve_task(scene))

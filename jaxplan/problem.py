@@ -14,7 +14,8 @@ Every residual touches one waypoint (pose, collision at a waypoint) or two conse
 interpolated check points), which the solver exploits (block-tridiagonal normal equations).
 
 Which obstacles a check point sees is data, not code: per check point, masks over the obstacles
-for the robot, for its hand, and for the carried object; and whether the object is carried.
+for the robot, for its hand, and for the carried object; and whether the object is carried. The
+collision terms themselves are ``jaxplan.collision``'s kernel, called with those masks.
 Before the pick the pick object is an obstacle (except for the hand on the final approach);
 after it, it moves with the palm and is removed from the scene; its support surfaces (the table
 top right after the pick, the rack right before and at the place) are intended contacts.
@@ -27,16 +28,25 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, Bool, Float
 
 from ._pytree import static_field as _static
 from .collision import (
+    CheckedDistances,
+    CollisionCheck,
     Obstacles,
+    RobotSpheres,
+    SphereModel,
     SphereSet,
-    _safe_sqrt,
+    checked_distances,
+    collision_check,
+    collision_rows,
+    collision_rows_and_jacobian,
+    sphere_model,
 )
+from .contacts import ContactRules, allowed_at
 from .errors import ConfigurationError
-from .kinematics import Robot, _fk_one, _frame_one, angular_jacobian, frame_index
+from .kinematics import Robot, _frame_one, frame_index
 
 
 @jax.tree_util.register_dataclass
@@ -86,23 +96,13 @@ class PlanningProblem:
     """Collision margin: every checked pair must be at least this far apart [m]."""
     obstacles: Obstacles
     """The scene's obstacles (the masks above select among them)."""
-    sphere_body: Int[Array, " S"]
-    """Link (index into ``robot.body_names``) of every sphere: the robot's, then the carried
-    object's (on the palm)."""
-    sphere_local: Float[Array, "S 3"]
-    """Sphere centres in their link frames [m]."""
-    sphere_radius: Float[Array, " S"]
-    """Sphere radii [m]."""
-    sphere_group: Int[Array, " S"]
-    """0: robot, 1: the hand (wrist, palm, fingers), 2: carried object."""
-    sphere_skip_planes: Bool[Array, " S"]
-    """Spheres not checked against planes (the base on the floor)."""
-    partner: Int[Array, "S K"]
-    """Sphere pairs, as a padded partner table: row s lists the spheres paired with s."""
-    partner_valid: Bool[Array, "S K"]
-    """Which partner slots hold a pair."""
-    partner_needs_carry: Bool[Array, "S K"]
-    """Pairs with a carried sphere (checked only while carrying)."""
+    spheres: SphereModel
+    carried_up: Float[Array, " 3"]
+    """The carried object's start-vertical axis in the palm frame (zero when nothing is
+    carried): the object stays upright while the palm keeps it near the world's +z."""
+    tilt_cos: Float[Array, ""]
+    """Cosine of the largest tilt of the carried object from its start-vertical axis."""
+    """The robot's spheres, then the carried object's (on the palm), and their checked pairs."""
 
     @property
     def num_checks(self) -> int:
@@ -121,6 +121,7 @@ def check_points(num_waypoints: int, interp_points: int) -> list[tuple[int, int,
 
 def build_problem(
     robot: Robot,
+    spheres: RobotSpheres,
     obstacles: Obstacles,
     q_start: np.ndarray,
     num_waypoints: int,
@@ -129,12 +130,12 @@ def build_problem(
     interp_points: int = 3,
     margin: float = 0.01,
     weights: np.ndarray | None = None,
-    pick_object: str | None = None,
+    contacts: ContactRules | None = None,
     pick_waypoint: int | None = None,
+    place_waypoint: int | None = None,
     carried: SphereSet | None = None,
-    carry_from: int | None = None,
-    pick_support: str | None = None,
-    place_support: str | None = None,
+    carried_up: np.ndarray | None = None,
+    tilt_limit_deg: float = 15.0,
     palm_frame: str = "hand_palm_link",
     jacobian_rows: int = 16,
     jacobian_pairs: int = 32,
@@ -142,14 +143,21 @@ def build_problem(
     """Assemble a problem on the host.
 
     Args:
+        spheres: the robot's sphere model (``Scene.spheres``).
         pose_targets: ``(waypoint, position, rotation)`` palm targets, waypoints in 1..T.
-        pick_object: the object to pick: an obstacle until the pick; the hand may touch it on
-            the segment that reaches ``pick_waypoint``.
-        carried: the object's spheres in the palm frame, carried from waypoint ``carry_from``
-            on (check points on segments that start at or after it); it is removed from the
-            scene there.
-        pick_support / place_support: obstacles the carried object may touch right after the
-            pick (first carried segment) and on the last segment and at the last waypoint.
+        contacts: the task's contact rule (``jaxplan.contacts``): the pick object (an obstacle
+            until it is carried; the hand may touch it on the final approach) and the supports
+            the carried object may touch (the pick support right after the pick, the place
+            support on the way into the place). None: no object, every obstacle always checked.
+        pick_waypoint: where the object is grasped (0: carried from the start, as a two-step
+            place plan is; None: nothing is picked).
+        place_waypoint: where it is set down (None: nothing is placed).
+        carried: the object's spheres in the palm frame, checked where it is carried (then it
+            is removed from the scene).
+        carried_up: the carried object's start-vertical axis in the palm frame (for a grasp
+            whose palm rotation at the pick is ``R``: ``R^T e_z``); with ``tilt_limit_deg``
+            [deg], the tilt bound of the carried object at every carried check point (a row
+            beside the collision rows, ``tilt_row``). None: no bound.
         jacobian_rows: how many collision rows per check point (the largest) a Gauss-Newton
             step linearises; rows beyond them are still in the merit.
         jacobian_pairs: how many sphere-pair hinges of those rows (the largest) enter their
@@ -162,6 +170,8 @@ def build_problem(
         raise ConfigurationError(f"jacobian_rows must be at least 1; got {jacobian_rows}")
     if jacobian_pairs < 1:
         raise ConfigurationError(f"jacobian_pairs must be at least 1; got {jacobian_pairs}")
+    if not 0.0 < tilt_limit_deg <= 180.0:
+        raise ConfigurationError(f"tilt_limit_deg must be in (0, 180]; got {tilt_limit_deg}")
     for t, _, _ in pose_targets:
         if not 1 <= t <= num_waypoints:
             raise ConfigurationError(f"pose waypoint {t} is outside 1..{num_waypoints}")
@@ -172,13 +182,13 @@ def build_problem(
     carried_active = np.zeros_like(robot_active)
     carrying = np.zeros(len(points), dtype=bool)
     names = obstacles.names
-    obj = [i for i, body in enumerate(obstacles.body_names) if pick_object and body == pick_object]
+    pick_object = None if contacts is None else contacts.pick_object
+    obj = [i for i, body in enumerate(obstacles.body_names) if body == pick_object]
     for c, (a, b, _) in enumerate(points):
-        # carried on segments that start at or after carry_from, and at waypoints after it
-        carried_here = carry_from is not None and (a > carry_from or (a == carry_from and b > a))
-        if pick_waypoint is not None and b == pick_waypoint and not carried_here:
-            hand_active[c, obj] = False  # final approach: the hand closes around the object
-        if not carried_here:
+        allowed = allowed_at(a, b, pick_waypoint, place_waypoint)
+        if not allowed.carrying:
+            if allowed.hand_object:
+                hand_active[c, obj] = False  # final approach: the hand closes around the object
             continue
         robot_active[c, obj] = False
         hand_active[c, obj] = False
@@ -186,11 +196,11 @@ def build_problem(
             carrying[c] = True
             carried_active[c] = base_active
             carried_active[c, obj] = False
-            if pick_support and a == carry_from:
-                carried_active[c, names.index(pick_support)] = False
-            if place_support and b == num_waypoints:
-                carried_active[c, names.index(place_support)] = False
-    tables = _sphere_tables(robot, carried, palm_frame)
+            if contacts is not None and allowed.pick_support:
+                carried_active[c, names.index(contacts.pick_support)] = False
+            if contacts is not None and allowed.place_support:
+                carried_active[c, names.index(contacts.place_support)] = False
+    model = sphere_model(spheres, robot, carried, palm_frame)
     weights = np.ones(robot.num_q) if weights is None else np.asarray(weights, dtype=np.float64)
     if weights.shape != (robot.num_q,) or np.any(weights <= 0):
         raise ConfigurationError(f"weights must be {robot.num_q} positive numbers; got {weights}")
@@ -215,76 +225,10 @@ def build_problem(
         carrying=jnp.asarray(carrying),
         margin=jnp.asarray(margin),
         obstacles=obstacles,
-        **tables,
+        spheres=model,
+        carried_up=jnp.zeros(3) if carried_up is None else jnp.asarray(carried_up, float),
+        tilt_cos=jnp.asarray(np.cos(np.radians(tilt_limit_deg))),
     )
-
-
-def _balanced_owners(
-    pairs: list[tuple[int, int, bool]], num_spheres: int
-) -> list[list[tuple[int, bool]]]:
-    """Each pair listed under one of its two spheres, so that the longest list (the width of
-    the padded partner table, i.e. the pair work per check point) is short: greedily, then
-    pairs moved off the longest lists while that shortens them."""
-    lists: list[list[tuple[int, bool]]] = [[] for _ in range(num_spheres)]
-    for i, j, needs in pairs:
-        owner, other = (i, j) if len(lists[i]) <= len(lists[j]) else (j, i)
-        lists[owner].append((other, needs))
-    moved = True
-    while moved:
-        moved = False
-        width = max((len(x) for x in lists), default=0)
-        for s in range(num_spheres):
-            if len(lists[s]) < width:
-                continue
-            for k, (other, needs) in enumerate(lists[s]):
-                if len(lists[other]) + 1 < width:
-                    lists[other].append((s, needs))
-                    del lists[s][k]
-                    moved = True
-                    break
-    return lists
-
-
-def _sphere_tables(robot: Robot, carried: SphereSet | None, palm_frame: str) -> dict:
-    """The robot's and the carried object's spheres, and every checked pair as a padded partner
-    table (a pair is listed once, under one of its spheres, see ``_balanced_owners``)."""
-    body = np.asarray(robot.sphere_body)
-    num_robot = len(body)
-    local = np.asarray(robot.sphere_center)
-    radius = np.asarray(robot.sphere_radius)
-    hand = np.asarray(robot.sphere_holds_object)
-    group = np.where(hand, 1, 0)
-    skip = np.asarray(robot.sphere_skip_planes)
-    pairs = [(int(i), int(j), False) for i, j in np.asarray(robot.self_pairs)]
-    if carried is not None and carried.radius.shape[0]:
-        palm = robot.body_names.index(palm_frame)
-        k = carried.radius.shape[0]
-        body = np.concatenate([body, np.full(k, palm)])
-        local = np.concatenate([local, np.asarray(carried.center)])
-        radius = np.concatenate([radius, np.asarray(carried.radius)])
-        group = np.concatenate([group, np.full(k, 2)])
-        skip = np.concatenate([skip, np.zeros(k, bool)])
-        pairs += [
-            (s, num_robot + o, True) for o in range(k) for s in range(num_robot) if not hand[s]
-        ]
-    lists = _balanced_owners(pairs, len(body))
-    width = max(1, max(len(x) for x in lists))
-    partner = np.zeros((len(body), width), np.int32)
-    valid = np.zeros((len(body), width), bool)
-    needs_carry = np.zeros((len(body), width), bool)
-    for s, items in enumerate(lists):
-        for k, (other, needs) in enumerate(items):
-            partner[s, k], valid[s, k], needs_carry[s, k] = other, True, needs
-    return {
-        "sphere_body": jnp.asarray(body.astype(np.int32)),
-        "sphere_local": jnp.asarray(local),
-        "sphere_radius": jnp.asarray(radius),
-        "sphere_group": jnp.asarray(group.astype(np.int32)),
-        "sphere_skip_planes": jnp.asarray(skip),
-        "partner": jnp.asarray(partner),
-        "partner_valid": jnp.asarray(valid),
-        "partner_needs_carry": jnp.asarray(needs_carry),
-    }
 
 
 # --------------------------------------------------------------------------- residuals
@@ -350,185 +294,75 @@ def pose_residual(robot: Robot, problem: PlanningProblem, Q: Array) -> Float[Arr
     )(qs, problem.pose_pos, problem.pose_rot)
 
 
-def _sphere_centres(robot: Robot, problem: PlanningProblem, q: Array) -> Array:
-    """World centres of the robot's spheres followed by the carried object's, (S+K, 3)."""
-    return _centres_on_bodies(problem, *_fk_one(robot, q, robot.aux_default))
-
-
-def _centres_on_bodies(problem: PlanningProblem, pos: Array, rot: Array) -> Array:
-    """Sphere centres from the bodies' world poses, (S+K, 3)."""
-    body, local = problem.sphere_body, problem.sphere_local
-    rot_s = rot[body]
-    # R @ c written out: an einsum over 3x3 blocks is a batched dot, which XLA:CPU neither
-    # fuses nor vectorises well; three multiply-adds fuse with their neighbours
-    offset = rot_s[..., 0] * local[:, None, 0] + rot_s[..., 1] * local[:, None, 1]
-    return pos[body] + offset + rot_s[..., 2] * local[:, None, 2]
-
-
-def _body_jacobians(robot: Robot, q: Array) -> tuple[Array, Array, Array, Array]:
-    """Bodies' world positions (B, 3) and rotations (B, 3, 3), and the Jacobians of their
-    origins' positions (B, 3, N) and of their angular velocities (B, 3, N): a point p fixed
-    to body b moves with ``dp/dq = jv[b] + jw[b] x (p - pos[b])``."""
-
-    def fk(x):
-        poses = _fk_one(robot, x, robot.aux_default)
-        return poses, poses
-
-    (dpos, drot), (pos, rot) = jax.jacfwd(fk, has_aux=True)(q)
-    return pos, rot, dpos, angular_jacobian(rot, drot)
-
-
-def _dot3(a: list, b: list):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _cross(a: list, b: list) -> list:
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
-def _generalised_force(force: Array, point: Array, body: Array, pos, jv, jw) -> Array:
-    """``force . dpoint/dq`` (..., N) for each force (..., 3) acting at a point (..., 3) fixed
-    to a body (...,): the force's virtual work, from the body's linear and angular Jacobians
-    and the moment about its origin, written out coordinate by coordinate (no per-point
-    Jacobians gathered, no batched dots)."""
-    f = [force[..., i] for i in range(3)]
-    lever = [point[..., i] - pos[body, i] for i in range(3)]
-    moment = _cross(lever, f)
-    jv_b, jw_b = jv[body], jw[body]  # (..., 3, N)
-    return sum(f[i][..., None] * jv_b[..., i, :] + moment[i][..., None] * jw_b[..., i, :]
-               for i in range(3))  # fmt: skip
-
-
-def _box_distance_and_gradient(points: Array, obstacles) -> tuple[Array, Array]:
-    """Signed distance (P, O) from points (P, 3) to every obstacle and its gradient w.r.t. the
-    point (P, O, 3), in closed form (rounded boxes; planes). Written coordinate by coordinate
-    on (P, O) arrays, so that XLA fuses it into a few elementwise loops."""
-    rot, half = obstacles.rot[None], obstacles.half[None]  # (1, O, 3, 3), (1, O, 3)
-    rel = [points[:, None, i] - obstacles.center[None, :, i] for i in range(3)]
-
-    local = [_dot3(rel, [rot[..., j, i] for j in range(3)]) for i in range(3)]  # R^T rel
-    q = [jnp.abs(local[i]) - half[..., i] for i in range(3)]
-    outside = [jnp.maximum(x, 0.0) for x in q]
-    norm_out = jnp.sqrt(_dot3(outside, outside))
-    is_out = norm_out > 0
-    q_max = jnp.maximum(jnp.maximum(q[0], q[1]), q[2])
-    d_box = norm_out + jnp.minimum(q_max, 0.0) - obstacles.radius[None]
-    # inside: the gradient is the outward normal of the nearest face (argmax of q, first wins)
-    nearest = [
-        (q[0] >= q[1]) & (q[0] >= q[2]),
-        (q[1] > q[0]) & (q[1] >= q[2]),
-        (q[2] > q[0]) & (q[2] > q[1]),
-    ]
-    inv_out = 1.0 / jnp.where(is_out, norm_out, 1.0)
-    grad_local = [
-        jnp.where(local[i] >= 0, 1.0, -1.0)
-        * jnp.where(is_out, outside[i] * inv_out, nearest[i].astype(points.dtype))
-        for i in range(3)
-    ]
-    normal = [rot[..., i, 2] for i in range(3)]  # planes: the third column
-    plane = obstacles.is_plane[None]
-    d = jnp.where(plane, _dot3(rel, normal), d_box)
-    g = [
-        jnp.where(plane, normal[i], _dot3(grad_local, [rot[..., i, j] for j in range(3)]))
-        for i in range(3)
-    ]
-    return d, jnp.stack(g, axis=-1)
-
-
-def _collision_terms(robot: Robot, problem: PlanningProblem, q: Array, c, with_jacobian: bool):
-    """Masked clearances of every checked pair at check point ``c`` and, on request, the rows'
-    Jacobian. Returns (rows (R,), jacobian (R, N) or None, smallest clearance).
-
-    The Jacobian is computed for the ``problem.jacobian_rows`` largest rows only (the others are
-    left zero), and within them for the ``problem.jacobian_pairs`` largest sphere-pair hinges
-    (obstacle hinges all count): a row or hinge is zero, with zero gradient, unless its pair is
-    within the margin, and few are at once, so this keeps the exact Gauss-Newton terms (exact
-    while the budgets cover every nonzero hinge) at a fraction of the cost."""
-    if with_jacobian:
-        pos, rot, jv, jw = _body_jacobians(robot, q)
-        body_motion = (pos, jv, jw)  # what _generalised_force needs of the bodies
-        centres = _centres_on_bodies(problem, pos, rot)
-    else:
-        centres = _sphere_centres(robot, problem, q)
-    radius = problem.sphere_radius
-    m = problem.margin
-    group = problem.sphere_group  # 0 robot, 1 hand, 2 carried
-    active = jnp.stack(
-        [
-            problem.robot_active[c],
-            problem.hand_active[c],
-            problem.carried_active[c] & problem.carrying[c],
-        ]
+def collision_check_at(problem: PlanningProblem, c: int | Array) -> CollisionCheck:
+    """What check point ``c`` checks: the problem's spheres and obstacles, with its masks over
+    the obstacles per sphere group and whether the object is carried there."""
+    return collision_check(
+        problem.spheres,
+        problem.obstacles,
+        problem.robot_active[c],
+        problem.hand_active[c],
+        problem.carried_active[c],
+        problem.carrying[c],
     )
-    obs_mask = active[group] & ~(
-        problem.sphere_skip_planes[:, None] & problem.obstacles.is_plane[None]
-    )
-    obs_mask = obs_mask & problem.obstacles.active[None]
-    pair_mask = problem.partner_valid & (~problem.partner_needs_carry | problem.carrying[c])
 
-    def hinges(centres_s, partners, radius_s, obs_mask_s, pair_mask_s):
-        """Obstacle and pair hinges of some spheres, and what their gradients need."""
-        d, grad = _box_distance_and_gradient(centres_s, problem.obstacles)
-        d = d - radius_s[:, None]
-        h = jnp.where(obs_mask_s, jnp.maximum(m - d, 0.0), 0.0)
-        # coordinate by coordinate (as in _box_distance_and_gradient): one fused loop
-        diff = [centres_s[:, None, i] - centres[:, i][partners] for i in range(3)]
-        dist2 = diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2
-        apart = dist2 > 0
-        dist = jnp.sqrt(jnp.where(apart, dist2, 1.0)) * apart
-        inv = 1.0 / jnp.where(apart, dist, 1.0)
-        u = jnp.stack([x * inv for x in diff], axis=-1)
-        d_pair = dist - radius_s[:, None] - radius[partners]
-        hp = jnp.where(pair_mask_s, jnp.maximum(m - d_pair, 0.0), 0.0)
-        return d, grad, h, d_pair, u, hp
 
-    d, _, h, d_pair, _, hp = hinges(centres, problem.partner, radius, obs_mask, pair_mask)
-    rows = _safe_sqrt(jnp.sum(h**2, axis=1) + jnp.sum(hp**2, axis=1))
-    smallest = jnp.minimum(
-        jnp.min(jnp.where(obs_mask, d, jnp.inf)), jnp.min(jnp.where(pair_mask, d_pair, jnp.inf))
-    )
-    if not with_jacobian:
-        return rows, None, smallest
-    k = min(problem.jacobian_rows, rows.shape[0])
-    _, sel = jax.lax.top_k(rows, k)
-    partners = problem.partner[sel]
-    _, g, h, _, u, hp = hinges(centres[sel], partners, radius[sel], obs_mask[sel], pair_mask[sel])
-    body = problem.sphere_body
-    a_vec = -jnp.sum(h[..., None] * g, axis=1)  # d(row^2 / 2)/d centre_s from obstacles
-    grad = _generalised_force(a_vec, centres[sel], body[sel], *body_motion)
-    # pairs: only the problem.jacobian_pairs largest hinges of the selected rows (few pairs
-    # are within the margin at once; the others have zero gradient)
-    num_pairs = min(problem.jacobian_pairs, hp.size)
-    _, top = jax.lax.top_k(hp.reshape(-1), num_pairs)
-    row, slot = top // hp.shape[1], top % hp.shape[1]
-    b_vec = -hp[row, slot][:, None] * u[row, slot]  # d(row^2 / 2)/d centre_s (minus partner)
-    own, other = sel[row], partners[row, slot]
-    pair_grad = _generalised_force(b_vec, centres[own], body[own], *body_motion)
-    pair_grad = pair_grad - _generalised_force(b_vec, centres[other], body[other], *body_motion)
-    grad = grad.at[row].add(pair_grad)
-    jac_sel = grad / jnp.where(rows[sel] > 0, rows[sel], 1.0)[:, None]
-    jac = jnp.zeros((rows.shape[0], q.shape[0]), q.dtype).at[sel].set(jac_sel)
-    return rows, jac, smallest
+TILT_LEVER = 0.1
+"""Length that turns the tilt row (a cosine) into metres, like the collision rows: about the
+half height of a grocery, so a tilt beyond the bound weighs like a displacement of its top."""
+TILT_SLACK_DEG = 2.0
+"""The row asks for this much less tilt than the bound, so that a converged plan keeps it."""
+
+
+def tilt_excess(robot: Robot, problem: PlanningProblem, q: Array, c: int | Array, slack_deg=0.0):
+    """How far the carried object's vertical axis is tilted beyond the bound (less
+    ``slack_deg``) at check point ``c``, as ``cos(bound) - up_z`` (0 where it is within, or
+    nothing is carried there)."""
+    _, rot = _frame_one(robot, q, robot.aux_default, problem.palm_frame)
+    up_z = rot[2] @ problem.carried_up
+    bound = jnp.arccos(jnp.clip(problem.tilt_cos, -1.0, 1.0)) - jnp.radians(slack_deg)
+    excess = jnp.maximum(jnp.cos(jnp.maximum(bound, 0.0)) - up_z, 0.0)
+    return jnp.where(problem.carrying[c], excess, 0.0)
+
+
+def tilt_row(robot: Robot, problem: PlanningProblem, q: Array, c: int | Array) -> Array:
+    """The tilt bound as one constraint row (1,) [m]: zero iff the carried object's tilt is
+    within the bound less ``TILT_SLACK_DEG``."""
+    return TILT_LEVER * tilt_excess(robot, problem, q, c, TILT_SLACK_DEG)[None]
 
 
 def collision_rows_at(robot: Robot, problem: PlanningProblem, q: Array, c: int | Array) -> Array:
-    """One row per sphere (robot, then carried): sqrt(sum of squared hinges of its pairs); all
-    zero iff every checked pair is clear by the margin [m]."""
-    return _collision_terms(robot, problem, q, c, with_jacobian=False)[0]
+    """The constraint rows of check point ``c``: one per sphere (robot, then carried):
+    sqrt(sum of squared hinges of its pairs), all zero iff every checked pair is clear by the
+    margin [m] (``collision.collision_rows``); then the tilt row (``tilt_row``)."""
+    rows = collision_rows(robot, collision_check_at(problem, c), q, problem.margin)
+    return jnp.concatenate([rows, tilt_row(robot, problem, q, c)])
 
 
 def collision_rows_and_jacobian_at(
     robot: Robot, problem: PlanningProblem, q: Array, c
 ) -> tuple[Array, Array]:
-    """The rows and their Jacobian w.r.t. q, (R,) and (R, N), in closed form: each hinge's force
-    (the distance gradient times the hinge) and its moment through the bodies' linear and
-    angular Jacobians, no differentiation through the distances. Only the ``jacobian_rows``
-    largest rows get a Jacobian (the others are zero), from their obstacle hinges and their
-    ``jacobian_pairs`` deepest pair hinges: exact while those budgets cover every nonzero hinge."""
-    rows, jac, _ = _collision_terms(robot, problem, q, c, with_jacobian=True)
-    return rows, jac
+    """The rows and their Jacobian w.r.t. q, (R,) and (R, N): the collision rows' in closed
+    form, for the problem's ``jacobian_rows`` largest rows and their ``jacobian_pairs`` deepest
+    pair hinges (``collision.collision_rows_and_jacobian``), the tilt row's by forward-mode
+    differentiation of the palm's orientation."""
+    check = collision_check_at(problem, c)
+    rows, jac = collision_rows_and_jacobian(
+        robot, check, q, problem.margin, problem.jacobian_rows, problem.jacobian_pairs
+    )
+    tilt = tilt_row(robot, problem, q, c)
+    tilt_jac = jax.jacfwd(lambda x: tilt_row(robot, problem, x, c))(q)
+    return jnp.concatenate([rows, tilt]), jnp.concatenate([jac, tilt_jac])
+
+
+def checked_distances_at(
+    robot: Robot, problem: PlanningProblem, q: Array, c: int | Array
+) -> CheckedDistances:
+    """Every clearance checked at check point ``c`` [m], +inf where unchecked: per sphere
+    against each obstacle and each partner slot (``collision.checked_distances``)."""
+    return checked_distances(robot, collision_check_at(problem, c), q)
 
 
 def min_clearance_at(robot: Robot, problem: PlanningProblem, q: Array, c: int | Array) -> Array:
     """The smallest checked clearance at one check point [m] (margin not subtracted)."""
-    return _collision_terms(robot, problem, q, c, with_jacobian=False)[2]
+    return checked_distances_at(robot, problem, q, c).minimum()

@@ -4,15 +4,12 @@
 with MuJoCo's offscreen renderer (``mujoco.Renderer``) and writes the animation and, beside it,
 ``<stem>_strip.png`` with a few frames side by side. What is replayed, in order of preference:
 
-1. ``simulation``: the recorded full ``qpos`` of the simulated execution (robot and objects), a
-   block ``{"qpos": [[...nq], ...], "t": [...]}`` (or ``"rate_hz"`` instead of ``t``; also
-   accepted nested as ``simulation.trajectory``);
-2. ``trajectory``: the timed reference of the planning joints, ``{"t": [...], "q": [[...8], ...]}``;
-3. otherwise the waypoints, timed as the simulated execution times them
+1. ``trajectory``: the timed reference of the planning joints, ``{"t": [...], "q": [[...8], ...]}``;
+2. otherwise the waypoints, timed as the simulated execution times them
    (``jaxplan.execution.build_executions``: one-step grasps on the move, two-step stops at the
    pick while the gripper closes) and sampled at 100 Hz.
 
-In cases 2 and 3 the pick object is carried kinematically: from the moment the replay is nearest
+The pick object is carried kinematically: from the moment the replay is nearest
 the pick waypoint, it keeps its pose relative to the palm (there is no physics in the replay; the
 gripper stays as it starts). The planned palm path (``hand_palm_link`` along the timed waypoints,
 or the recorded trajectory) is drawn as a blue line with a sphere at every waypoint: green at the
@@ -42,7 +39,6 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
-from typing import Any
 
 import jax.numpy as jnp
 import mujoco
@@ -50,6 +46,7 @@ import numpy as np
 
 from .errors import ConfigurationError, JaxplanError
 from .kinematics import frame_pose, joint_values
+from .plan_file import read_plan
 from .results import atomic_output, run_metadata
 from .scene import Scene, load_scene
 from .timing import CONTROL_RATE_HZ, PALM_FRAME
@@ -82,7 +79,7 @@ class RenderResult:
     duration_s: float
     """Replayed time span [s] (the execution's duration)."""
     source: str
-    """What was replayed: ``simulation``, ``trajectory`` or ``waypoints``."""
+    """What was replayed: ``trajectory`` or ``waypoints``."""
     gl_backend: str
     """The OpenGL backend that rendered it."""
 
@@ -159,30 +156,6 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> tuple[mujoc
 # --------------------------------------------------------------------------- the plan
 
 
-def load_plan_record(path: str | os.PathLike) -> dict[str, Any]:
-    """A plan.json as a dict; ``ConfigurationError`` if missing, not JSON, or without waypoints
-    (an infeasible plan has nothing to render)."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigurationError(f"plan file {str(path)!r} does not exist")
-    try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except ValueError as err:
-        raise ConfigurationError(f"plan file {str(path)!r} is not valid JSON: {err}") from err
-    if not isinstance(record, dict):
-        raise ConfigurationError(f"plan file {str(path)!r} must hold a JSON object")
-    if record.get("waypoints") is None:
-        status = record.get("status", "unknown")
-        raise ConfigurationError(
-            f"plan file {str(path)!r} has no waypoints (status {status!r}): there is no plan to "
-            "render; plan again (e.g. with more seeds) until it succeeds"
-        )
-    for field in ("pick_waypoint", "place_waypoint"):
-        if not isinstance(record.get(field), int):
-            raise ConfigurationError(f"plan file {str(path)!r} lacks the integer {field!r}")
-    return record
-
-
 def _waypoints(record: dict, scene: Scene) -> np.ndarray:
     robot = scene.robot
     names = tuple(record.get("joint_names") or robot.planning_joint_names)
@@ -228,8 +201,6 @@ def time_waypoints(
 
 def _block(record: dict, name: str) -> dict | None:
     block = record.get(name)
-    if isinstance(block, dict) and isinstance(block.get("trajectory"), dict):
-        block = {**block, **block["trajectory"]}
     return block if isinstance(block, dict) else None
 
 
@@ -256,7 +227,7 @@ class Replay:
     palm_waypoints: np.ndarray
     """(K + 1, 3) palm at each waypoint [m]."""
     source: str
-    """What ``qpos`` comes from: ``simulation``, ``trajectory`` or ``waypoints``."""
+    """What ``qpos`` comes from: ``trajectory`` or ``waypoints``."""
 
 
 def _free_adr(model: mujoco.MjModel, body: str) -> int:
@@ -314,20 +285,6 @@ def replay_plan(record: dict, scene: Scene) -> Replay:
         source = "waypoints"
         pick_index = int(np.searchsorted(t, t_pick - 1e-9))
     palm_path = np.asarray(frame_pose(robot, jnp.asarray(q), PALM_FRAME)[0])
-    simulation = _block(record, "simulation")
-    if simulation is not None and simulation.get("qpos") is not None:
-        qpos = np.asarray(simulation["qpos"], dtype=float)
-        if qpos.ndim != 2 or qpos.shape[1] != scene.model.nq or len(qpos) < 1:
-            raise ConfigurationError(
-                f"simulation.qpos must have shape (S, {scene.model.nq}) (the scene's nq)"
-            )
-        return Replay(
-            _times(simulation, len(qpos), "simulation"),
-            qpos,
-            palm_path,
-            palm_waypoints,
-            "simulation",
-        )
     qpos = _robot_qpos(scene, q)
     _carry(scene, qpos, q, min(pick_index, len(q) - 1))
     return Replay(t, qpos, palm_path, palm_waypoints, source)
@@ -578,7 +535,7 @@ def render_plan(
     Args:
         plan_json_path: the plan (``jaxplan plan``'s ``plan.json``; fields ``scene``,
             ``joint_names``, ``waypoints``, ``pick_waypoint``, ``place_waypoint``, ``mode``, and
-            optionally ``trajectory`` and ``simulation``: see the module docstring).
+            optionally ``trajectory``: see the module docstring).
         out_path: ``.gif`` or ``.mp4`` (MP4 needs ``ffmpeg`` on ``PATH``).
         fps: frames per second of the animation.
         width, height: image size in pixels (at most the scene's offscreen buffer, 1280 x 960
@@ -613,7 +570,7 @@ def render_plan(
             f"writing {str(out)!r} as MP4 needs an ffmpeg executable on PATH, and there is none "
             "here; write a .gif instead (or install ffmpeg)"
         )
-    record = load_plan_record(plan_json_path)
+    record = read_plan(plan_json_path)
     if scene is None:
         if not record.get("scene"):
             raise ConfigurationError(f"plan file {str(plan_json_path)!r} does not name its scene")

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
+import math
 import os
 import platform
 import subprocess
@@ -12,6 +14,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 
 def git_revision() -> str:
@@ -60,6 +64,28 @@ def run_metadata() -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "command": " ".join([Path(sys.argv[0]).name, *map(portable_path, sys.argv[1:])]),
     }
+
+
+def jsonable(value: Any) -> Any:
+    """Plain JSON values of dataclasses, mappings, numpy scalars and arrays, tuples; NaN and
+    inf -> None (the one conversion of results to JSON)."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, dict) or (hasattr(value, "items") and hasattr(value, "keys")):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.ndarray) or hasattr(value, "__array__"):
+        return jsonable(np.asarray(value).tolist())
+    if value is None or isinstance(value, str):
+        return value
+    return str(value)
 
 
 def _readable_by_all(path: str | os.PathLike) -> None:

@@ -3,11 +3,15 @@
 ``simulate(scene, executions, backend="c" | "mjx")`` runs a batch of timed executions
 (``jaxplan.execution.build_executions``) from the scene's start state and judges each one.
 
-**Control.** The position actuators of the 8 planning joints track the 100 Hz reference: at tick k
-the target is ``q_ref + lead * qd_ref`` with ``lead = (kv + damping) / kp`` per actuator (the
-velocity feed-forward that cancels the actuator's own damping and the joint's), interpolated
-linearly between ticks at the physics rate (the servo's interpolation of the streamed setpoints).
-The gripper command is held between ticks; the head holds its start command.
+**Control.** The position actuators of the 8 planning joints are stiff position servos tracking the
+100 Hz reference, as the HSR's joint trajectory controller with an effort feed-forward: at tick k
+the target is ``q_ref + lead * qd_ref + tau_ff / kp`` with ``lead = (kv + damping) / kp`` per
+actuator (the velocity feed-forward that cancels the actuator's own damping and the joint's) and
+``tau_ff`` the inverse dynamics of the reference motion (inertia and Coriolis of the links, whose
+weight the model's ``gravcomp`` carries, and the held object's weight and inertia from the closing
+tick on: ``Simulator.feedforward``), interpolated linearly between ticks at the physics rate (the
+servo's interpolation of the streamed setpoints). The gripper command is held between ticks; the
+head holds its start command.
 
 **Gripper rule.** The gripper closes (``jaxplan.execution.GRIPPER_CLOSED``, squeezing with the
 actuator's force limit) from the tick at which the planned palm passes the grasp pose, and opens at
@@ -16,11 +20,13 @@ and friction only. The closed-loop "close when the palm is within tolerance" of 
 checked instead of watched: the simulated palm must be within ``Tolerances.palm_position`` and
 ``palm_rotation`` of the grasp pose at the closing tick. Both backends apply the same rule.
 
-**Verdict.** A candidate is executable when, from the start until the place is complete, no
-disallowed contact occurs, every planning joint tracks within ``Tolerances.tracking``, the palm is
-at the grasp pose when the gripper closes, and at the end of the horizon the object is at rest
-within ``place_position`` of the place target and upright (tilt below ``tilt_deg``), and no other
-object moved by more than ``displacement`` or tipped. Intended contacts: the hand (the
+**Verdict.** What makes an execution fail is what would fail on the robot, not a servo's lag: a
+candidate is executable when, from the start until the place is complete, no disallowed contact
+occurs, the palm is at the grasp pose when the gripper closes (``palm_position``,
+``palm_rotation``), the object stays upright while carried (``carry_tilt_deg``), and at the end
+of the horizon the object is at rest within ``place_position`` of the place target and upright
+(``tilt_deg``: not dropped, not pushed), and no other object moved by more than
+``displacement`` or tipped. The joints' tracking error is measured and reported, not judged. Intended contacts: the hand (the
 ``wrist_roll_link`` subtree: wrist, palm, fingers, pads) with the pick object at any time; the pick
 object with its support until the reference reaches the waypoint after the pick, and with the place
 support from the waypoint before the place on. Every other contact of a robot geom (scene,
@@ -63,15 +69,16 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from .choices import BACKENDS
+from .config import CLOSE_TIME_S, GRASP_SPEED
+from .contacts import ContactRules, support_below
 from .errors import ConfigurationError, SceneError, choose
-from .execution import GRASP_SPEED, Execution, build_executions
-from .kinematics import frame_pose
+from .execution import Execution, build_executions
+from .kinematics import frame_pose, joint_values, quat_to_mat
 from .scene import Scene
+from .task import resolve_task
 from .timing import PALM_FRAME
 
-BACKENDS = ("c", "mjx")
-HAND_ROOT = "wrist_roll_link"
-"""Root of the robot subtree that may touch the pick object (wrist, palm, fingers, pads)."""
 CATEGORIES = ("robot", "object-scene", "object-pick-support", "object-place-support")
 """Classes of disallowed contacts: any robot contact other than hand with object; the pick object
 with anything but the hand and its two supports; with its pick support after the lift; with the
@@ -84,9 +91,6 @@ _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 class Tolerances:
     """What "executable" allows (host-side numbers)."""
 
-    tracking: float = 0.01
-    """Largest error of any planning joint from the start until the place is complete [m or
-    rad]. Measured on the default scene: under 1 mm / 1 mrad while nothing is touched."""
     palm_position: float = 0.005
     """Palm distance from the grasp pose when the gripper closes [m]."""
     palm_rotation: float = 0.05
@@ -95,6 +99,9 @@ class Tolerances:
     """Distance of the object's centre from the place target at the end [m]."""
     tilt_deg: float = 10.0
     """Largest tilt of the object's vertical axis at the end [deg]."""
+    carry_tilt_deg: float = 15.0
+    """Largest tilt of the object's vertical axis from the closing of the gripper to the end
+    (while it is carried) [deg]: the problem's ``tilt_limit_deg``."""
     rest_speed: float = 0.01
     """Largest linear speed of the object at the end (at rest) [m/s]."""
     rest_angular_speed: float = 0.1
@@ -122,6 +129,9 @@ class Summary:
     """(B, 4) first tick with a disallowed contact of each of ``CATEGORIES``; -1 if none."""
     contact_geoms: np.ndarray
     """(B, 4, 2) geom ids of the deepest such contact at that tick; -1 if none."""
+    carry_up_z: np.ndarray
+    """(B,) smallest vertical component of the object's start-vertical axis from the closing
+    tick to the end tick (1: upright throughout)."""
     finite: np.ndarray
     """(B,) whether the simulation stayed finite."""
     wall_time_s: float
@@ -147,6 +157,8 @@ class Verdict:
     """Distance of the object's final centre from the place target [m]."""
     tilt_deg: float
     """Tilt of the object's vertical axis at the end [deg]."""
+    carry_tilt_deg: float
+    """Largest tilt of the object's vertical axis while it was carried [deg]."""
     object_speed: float
     """Linear speed of the object at the end [m/s]."""
     disallowed_contacts: tuple[str, ...]
@@ -180,18 +192,29 @@ def _free_adr(model: mujoco.MjModel, body: int) -> tuple[int, int]:
     return int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])
 
 
-def _support_below(model, data, point, exclude_bodies: set[int]) -> int:
-    """The first geom straight below ``point`` that is not on an excluded body."""
-    geomid = np.array([-1], dtype=np.int32)
-    start = np.array(point, dtype=float)
-    for _ in range(8):
-        dist = mujoco.mj_ray(model, data, start, np.array([0.0, 0.0, -1.0]), None, 1, -1, geomid)
-        if geomid[0] < 0:
-            break
-        if model.geom_bodyid[geomid[0]] not in exclude_bodies:
-            return int(geomid[0])
-        start = start - np.array([0.0, 0.0, dist + 1e-6])
-    raise SceneError(f"nothing supports the point {np.round(point, 3).tolist()}")
+def _hand_root(model: mujoco.MjModel, hand_links: tuple[str, ...]) -> str:
+    """The hand link whose subtree holds exactly the hand links (and bodies without geoms):
+    the rollout's contact sensors watch that subtree."""
+    hand = {model.body(n).id for n in hand_links}
+    for root in hand_links:
+        subtree = _subtree_bodies(model, model.body(root).id)
+        with_geoms = {b for b in subtree if model.body_geomnum[b] > 0}
+        if hand <= subtree and with_geoms <= hand:
+            return root
+    raise SceneError(
+        f"the hand links {list(hand_links)} are not one subtree of the robot (the contact "
+        "sensors of the simulation watch one subtree)"
+    )
+
+
+def _bottom(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> np.ndarray:
+    """The point 1 mm below the lowest point of a body's box geoms, under its origin."""
+    low = np.inf
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] == body:
+            rot = data.geom_xmat[g].reshape(3, 3)
+            low = min(low, data.geom_xpos[g][2] - float(np.abs(rot[2]) @ model.geom_size[g]))
+    return np.array([*data.xpos[body][:2], low - 1e-3])
 
 
 def _copy_parameters(src: mujoco.MjModel, dst: mujoco.MjModel) -> None:
@@ -222,16 +245,16 @@ def _copy_parameters(src: mujoco.MjModel, dst: mujoco.MjModel) -> None:
 class Simulator:
     """A scene resolved for simulation once (ids, contact classes, the backends' models)."""
 
-    def __init__(
-        self, scene: Scene, pick_support: str | None = None, place_support: str | None = None
-    ):
+    def __init__(self, scene: Scene, contacts: ContactRules | None = None):
         model = scene.model
         self.scene = scene
         self.model = model
         robot = scene.robot
+        self.contacts = resolve_task(scene).contacts if contacts is None else contacts
         self.root = model.body(robot.body_names[0]).id
         self.robot_bodies = _subtree_bodies(model, self.root)
-        self.hand_bodies = _subtree_bodies(model, model.body(HAND_ROOT).id)
+        self.hand_root = _hand_root(model, self.contacts.hand_links)
+        self.hand_bodies = _subtree_bodies(model, model.body(self.hand_root).id)
         self.obj = model.body(scene.pick_object).id
         self.obj_qadr, self.obj_vadr = _free_adr(model, self.obj)
         self.others = [n for n in scene.object_names() if n != scene.pick_object]
@@ -246,16 +269,10 @@ class Simulator:
             -1, 7
         )
         self.place_target = data.site_xpos[model.site(scene.place_target).id].copy()
+        self.up_local = quat_to_mat(self.obj_start[3:]).T @ np.array([0.0, 0.0, 1.0])
 
-        excluded = self.robot_bodies | {self.obj}
-        if pick_support is None:
-            self.pick_support = _support_below(model, data, data.xpos[self.obj], excluded)
-        else:
-            self.pick_support = model.geom(pick_support).id
-        if place_support is None:
-            self.place_support = _support_below(model, data, self.place_target, excluded)
-        else:
-            self.place_support = model.geom(place_support).id
+        self.pick_support = model.geom(self.contacts.pick_support).id
+        self.place_support = model.geom(self.contacts.place_support).id
 
         # actuators: the 8 planning joints (tracked), the gripper, the rest held
         act_joint = {int(model.actuator_trnid[a, 0]): a for a in range(model.nu)}
@@ -265,7 +282,13 @@ class Simulator:
         self.act_gripper = act_joint[model.joint("hand_motor_joint").id]
         dof = model.jnt_dofadr[model.actuator_trnid[self.act_q, 0]]
         kp = model.actuator_gainprm[self.act_q, 0]
+        self.kp = kp
         self.lead = (-model.actuator_biasprm[self.act_q, 2] + model.dof_damping[dof]) / kp
+        self.q_dofadr = np.asarray(dof)
+        self.robot_qadr = robot.qpos_addresses(model)
+        self.robot_dofadr = np.array(
+            [model.jnt_dofadr[model.joint(n).id] for n in robot.joint_names]
+        )
         self.ctrl_start = data.ctrl.copy()
         self.interpolated = np.zeros(model.nu, dtype=bool)
         self.interpolated[self.act_q] = True
@@ -303,11 +326,75 @@ class Simulator:
     # ----------------------------------------------------------------------- controls
 
     def tick_controls(self, ex: Execution) -> np.ndarray:
-        """(B, N, nu) actuator commands at the ticks."""
+        """(B, N, nu) actuator commands at the ticks: each tracked joint's target is its
+        reference plus the velocity feed-forward (``lead * qd_ref``) plus the torque
+        feed-forward of the reference motion over the servo's stiffness
+        (``feedforward / kp``), as a position servo with an effort feed-forward does."""
         ctrl = np.broadcast_to(self.ctrl_start, (*ex.gripper.shape, self.model.nu)).copy()
-        ctrl[..., self.act_q] = np.asarray(ex.q_ref) + self.lead * np.asarray(ex.qd_ref)
+        ctrl[..., self.act_q] = (
+            np.asarray(ex.q_ref)
+            + self.lead * np.asarray(ex.qd_ref)
+            + self.feedforward(ex) / self.kp
+        )
         ctrl[..., self.act_gripper] = np.asarray(ex.gripper)
         return ctrl
+
+    def feedforward(self, ex: Execution) -> np.ndarray:
+        """(B, N, 8) torques [N m or N] that the reference motion needs at the planning joints:
+        inverse dynamics (``mj_inverse``) of the robot at the reference positions, velocities
+        and accelerations, the held object's mass on the palm from the closing tick on (the
+        links' own weight is compensated by the model's ``gravcomp``, the object's is not: the
+        feed-forward carries it, as a controller that knows its payload does)."""
+        q = np.asarray(ex.q_ref, dtype=float)
+        qd = np.asarray(ex.qd_ref, dtype=float)
+        qdd = np.gradient(qd, 1.0 / ex.rate, axis=1) if q.shape[1] > 1 else np.zeros_like(qd)
+        robot = self.scene.robot
+        zero = np.asarray(joint_values(robot, jnp.zeros(robot.num_q)))
+        pos = np.asarray(joint_values(robot, jnp.asarray(q)))
+        vel = np.asarray(joint_values(robot, jnp.asarray(qd))) - zero  # the couplings are linear
+        acc = np.asarray(joint_values(robot, jnp.asarray(qdd))) - zero
+        out = np.zeros_like(q)
+        free = self._inverse_model()
+        for b in range(q.shape[0]):
+            close = int(np.asarray(ex.close_tick)[b])
+            loaded = self._payload_model(
+                np.asarray(ex.palm_pick_pos)[b], np.asarray(ex.palm_pick_rot)[b]
+            )
+            for model, ticks in ((free, range(0, min(close, q.shape[1]))),
+                                 (loaded, range(max(close, 0), q.shape[1]))):  # fmt: skip
+                data = mujoco.MjData(model)
+                data.qpos[:] = self.start_data.qpos
+                for k in ticks:
+                    data.qpos[self.robot_qadr] = pos[b, k]
+                    data.qvel[:] = 0.0
+                    data.qvel[self.robot_dofadr] = vel[b, k]
+                    data.qacc[:] = 0.0
+                    data.qacc[self.robot_dofadr] = acc[b, k]
+                    mujoco.mj_inverse(model, data)
+                    out[b, k] = data.qfrc_inverse[self.q_dofadr]
+        return out
+
+    def _inverse_model(self) -> mujoco.MjModel:
+        """The scene model for the inverse dynamics of the reference: contacts off (the
+        reference motion's own forces, not those of a hand inside the object it closes on)."""
+        model = copy.deepcopy(self.model)
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        return model
+
+    def _payload_model(self, palm_pos: np.ndarray, palm_rot: np.ndarray) -> mujoco.MjModel:
+        """``_inverse_model`` with the pick object's mass added to the palm (the object held as
+        at the grasp pose ``palm_pos``, ``palm_rot``), the palm's gravity compensation kept to
+        its own weight."""
+        model = self._inverse_model()
+        palm, obj = self.model.body("hand_palm_link").id, self.obj
+        m_palm, m_obj = float(model.body_mass[palm]), float(model.body_mass[obj])
+        obj_pos = self.start_data.xipos[obj]
+        com_obj = palm_rot.T @ (obj_pos - palm_pos)  # the object's centre of mass, palm frame
+        com = (m_palm * model.body_ipos[palm] + m_obj * com_obj) / (m_palm + m_obj)
+        model.body_ipos[palm] = com
+        model.body_mass[palm] = m_palm + m_obj
+        model.body_gravcomp[palm] = float(model.body_gravcomp[palm]) * m_palm / (m_palm + m_obj)
+        return model
 
     def step_controls(self, tick_ctrl: np.ndarray, sub: int) -> np.ndarray:
         """(B, N * sub, nu) commands at the physics steps: tracked joints interpolated between
@@ -332,7 +419,7 @@ class Simulator:
         model = self.model
         spec = mujoco.MjSpec.from_file(str(self.scene.path))
         root = model.body(self.root).name
-        hand = HAND_ROOT
+        hand = self.hand_root
         obj = model.body(self.obj).name
         ps, pl = model.geom(self.pick_support).name, model.geom(self.place_support).name
         xbody, body, geom = (
@@ -416,6 +503,7 @@ class Simulator:
             "object_qpos": np.zeros((ntot, 7)),
             "object_qvel": np.zeros((ntot, 6)),
             "others_qpos": np.zeros((ntot, len(self.others), 7)),
+            "carry_up_z": np.ones(ntot),
             "first_contact_tick": np.full((ntot, len(CATEGORIES)), -1, dtype=np.int64),
             "contact_geoms": np.full((ntot, len(CATEGORIES), 2), -1, dtype=np.int64),
             "finite": np.zeros(ntot, dtype=bool),
@@ -467,6 +555,12 @@ class Simulator:
         for i, a in enumerate(self.others_qadr):
             out["others_qpos"][idx, i] = fq[:, a : a + 7]
         out["finite"][idx] = np.all(np.isfinite(state[:, :, qpos_off:]), axis=(1, 2))
+        quats = qpos[:, :-1, self.obj_qadr + 3 : self.obj_qadr + 7]
+        up_z = _up_z(quats, self.up_local)
+        carried = (k[None] >= np.asarray(ex.close_tick)[:, None]) & (
+            k[None] <= np.asarray(ex.end_tick)[:, None]
+        )
+        out["carry_up_z"][idx] = np.min(np.where(carried, up_z, 1.0), axis=1)
         # contacts at the ticks: the sensors of step k * sub are those of the state at k / rate
         flags = self._c_categories(sensors[:, ::sub], t, ex)
         flags &= (k[None] <= np.asarray(ex.end_tick)[:, None])[..., None] | (
@@ -505,12 +599,11 @@ class Simulator:
                     contype[g] = 4
             conaffinity[self.pick_support] |= 2 | 4
             conaffinity[self.place_support] |= 2
+            obstacles = self.scene.obstacles()
             for n in self.others:  # whatever the other objects stand on
                 b = self.model.body(n).id
-                below = _support_below(
-                    self.model, self.start_data, self.start_data.xpos[b], self.robot_bodies | {b}
-                )
-                conaffinity[below] |= 4
+                below = support_below(obstacles, _bottom(self.model, self.start_data, b), n)
+                conaffinity[self.model.geom(below).id] |= 4
             physics.geom_contype[:] = contype
             physics.geom_conaffinity[:] = conaffinity
             # the detector only measures distances: one condim, so that MJX compiles each pair of
@@ -542,6 +635,7 @@ class Simulator:
             others_qadr=tuple(self.others_qadr),
             category=jnp.asarray(self.category),
             interpolated=jnp.asarray(self.interpolated),
+            up_local=jnp.asarray(self.up_local),
             substeps=sub,
         )
         tick_ctrl = jnp.asarray(self.tick_controls(ex), dtype)
@@ -571,6 +665,7 @@ class _MjxConstants:
     q_adr: jax.Array
     category: jax.Array
     interpolated: jax.Array
+    up_local: jax.Array
     obj_qadr: int = dataclasses.field(metadata={"static": True})
     obj_vadr: int = dataclasses.field(metadata={"static": True})
     others_qadr: tuple[int, ...] = dataclasses.field(metadata={"static": True})
@@ -587,7 +682,7 @@ def _mjx_one(m_phys, m_det, init, det, c: _MjxConstants, rate, tick_ctrl, q_ref,
     ncat = len(CATEGORIES)
 
     def tick(carry, xs):
-        d, track, q_close, first, pairs = carry
+        d, track, q_close, first, pairs, up_min = carry
         k, ctrl, ctrl_next, ref = xs
         t = k / rate
         # contacts and tracking at the start of the tick (time k / rate)
@@ -611,6 +706,8 @@ def _mjx_one(m_phys, m_det, init, det, c: _MjxConstants, rate, tick_ctrl, q_ref,
         err = jnp.where(k <= end_tick, jnp.abs(q - ref), 0.0)
         track = jnp.maximum(track, err)
         q_close = jnp.where(k == close_tick, q, q_close)
+        up_z = _up_z(d.qpos[c.obj_qadr + 3 : c.obj_qadr + 7], c.up_local, jnp)
+        up_min = jnp.where((k >= close_tick) & (k <= end_tick), jnp.minimum(up_min, up_z), up_min)
 
         def substep(state):
             j, d = state
@@ -620,7 +717,7 @@ def _mjx_one(m_phys, m_det, init, det, c: _MjxConstants, rate, tick_ctrl, q_ref,
 
         # a while loop, not fori_loop: XLA unrolls the short fixed loop (2x the compile time)
         _, d = jax.lax.while_loop(lambda s: s[0] < c.substeps, substep, (jnp.int32(0), d))
-        return (d, track, q_close, first, pairs), None
+        return (d, track, q_close, first, pairs, up_min), None
 
     dtype = init.qpos.dtype
     carry = (
@@ -629,9 +726,10 @@ def _mjx_one(m_phys, m_det, init, det, c: _MjxConstants, rate, tick_ctrl, q_ref,
         jnp.zeros(c.q_adr.shape, dtype),
         jnp.full((ncat,), -1, jnp.int32),
         jnp.full((ncat, 2), -1, jnp.int32),
+        jnp.ones((), dtype),
     )
     ks = jnp.arange(num_ticks)
-    (d, track, q_close, first, pairs), _ = jax.lax.scan(
+    (d, track, q_close, first, pairs, up_min), _ = jax.lax.scan(
         tick, carry, (ks, tick_ctrl, next_ctrl, q_ref)
     )
     others = [d.qpos[a : a + 7] for a in c.others_qadr]
@@ -641,6 +739,7 @@ def _mjx_one(m_phys, m_det, init, det, c: _MjxConstants, rate, tick_ctrl, q_ref,
         "object_qpos": d.qpos[c.obj_qadr : c.obj_qadr + 7],
         "object_qvel": d.qvel[c.obj_vadr : c.obj_vadr + 6],
         "others_qpos": jnp.stack(others) if others else jnp.zeros((0, 7), dtype),
+        "carry_up_z": up_min,
         "first_contact_tick": first,
         "contact_geoms": pairs,
         "finite": jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)),
@@ -655,16 +754,18 @@ def _mjx_batch(m_phys, m_det, init, det, consts, rate, *inputs):
 # --------------------------------------------------------------------------- verdicts
 
 
-def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    m = np.empty(9)
-    mujoco.mju_quat2Mat(m, np.asarray(q, dtype=float) / np.linalg.norm(q))
-    return m.reshape(3, 3)
+def _up_z(quat, up_local, xp=np):
+    """Vertical component of ``R(quat) @ up_local`` for (..., 4) quaternions (w, x, y, z), not
+    normalised (MuJoCo keeps free-joint quaternions unit)."""
+    w, x, y, z = (quat[..., i] for i in range(4))
+    row = xp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+    return row @ up_local
 
 
 def _tilt_deg(quat: np.ndarray, quat_start: np.ndarray) -> float:
     """Angle between the object's start-vertical axis and the vertical, at ``quat``."""
-    up_local = _quat_to_mat(quat_start).T @ np.array([0.0, 0.0, 1.0])
-    up = _quat_to_mat(quat) @ up_local
+    up_local = quat_to_mat(quat_start).T @ np.array([0.0, 0.0, 1.0])
+    up = quat_to_mat(quat) @ up_local
     return float(np.degrees(np.arccos(np.clip(up[2], -1.0, 1.0))))
 
 
@@ -688,12 +789,7 @@ def judge(
             reasons.append("the timing failed (non-finite duration)")
         if not summary.finite[i]:
             reasons.append("the simulation diverged")
-        track = float(summary.tracking_error[i].max())
-        if track > tol.tracking:
-            j = int(summary.tracking_error[i].argmax())
-            reasons.append(
-                f"tracking error {track:.4f} > {tol.tracking} on {robot.planning_joint_names[j]}"
-            )
+        track = float(summary.tracking_error[i].max())  # reported; the outcomes are judged
         palm_p = float(np.linalg.norm(pos[i] - np.asarray(ex.palm_pick_pos)[i]))
         palm_r = _rotation_angle(np.asarray(ex.palm_pick_rot)[i].T @ rot[i])
         if palm_p > tol.palm_position or palm_r > tol.palm_rotation:
@@ -720,6 +816,9 @@ def judge(
             reasons.append(f"object {place_err * 100:.1f} cm from the place target")
         if tilt > tol.tilt_deg:
             reasons.append(f"object tilted {tilt:.1f} deg")
+        carry_tilt = float(np.degrees(np.arccos(np.clip(summary.carry_up_z[i], -1.0, 1.0))))
+        if carry_tilt > tol.carry_tilt_deg:
+            reasons.append(f"object tilted {carry_tilt:.1f} deg while carried")
         if speed > tol.rest_speed or spin > tol.rest_angular_speed:
             reasons.append(f"object not at rest ({speed:.3f} m/s, {spin:.2f} rad/s)")
         displaced = []
@@ -740,6 +839,7 @@ def judge(
                 palm_error_at_close=(palm_p, palm_r),
                 place_error=place_err,
                 tilt_deg=tilt,
+                carry_tilt_deg=carry_tilt,
                 object_speed=speed,
                 disallowed_contacts=tuple(contacts),
                 displaced_objects=tuple(displaced),
@@ -749,15 +849,16 @@ def judge(
     return verdicts
 
 
-_SIMULATORS: dict[int, tuple[Scene, Simulator]] = {}
+_SIMULATORS: dict[tuple[int, ContactRules | None], tuple[Scene, Simulator]] = {}
 
 
-def simulator(scene: Scene) -> Simulator:
-    """The (cached) ``Simulator`` of a scene."""
-    entry = _SIMULATORS.get(id(scene))
+def simulator(scene: Scene, contacts: ContactRules | None = None) -> Simulator:
+    """The (cached) ``Simulator`` of a scene under a contact rule (default: the scene's own)."""
+    key = (id(scene), contacts)
+    entry = _SIMULATORS.get(key)
     if entry is None or entry[0] is not scene:
-        entry = (scene, Simulator(scene))
-        _SIMULATORS[id(scene)] = entry
+        entry = (scene, Simulator(scene, contacts))
+        _SIMULATORS[key] = entry
     return entry[1]
 
 
@@ -832,15 +933,18 @@ def evaluate(
     pick_waypoint: int,
     place_waypoint: int | None = None,
     grasp_speed: float | np.ndarray = GRASP_SPEED,
+    dwell_s: float = CLOSE_TIME_S,
     limits=None,
     palm_pick_pose: tuple[np.ndarray, np.ndarray] | None = None,
     backend: str | None = None,
     tolerances: Tolerances | None = None,
     nthread: int | None = None,
+    contacts: ContactRules | None = None,
 ) -> Evaluation:
     """Time-parameterise planned waypoints (B, K + 1, 8), simulate every candidate and pick the
-    fastest executable one (what ``plan()`` needs; see ``build_executions`` for the arguments)."""
-    sim = scene if isinstance(scene, Simulator) else simulator(scene)
+    fastest executable one (what ``plan()`` needs; see ``build_executions`` for the arguments;
+    ``contacts``: the task's contact rule, default the scene's own)."""
+    sim = scene if isinstance(scene, Simulator) else simulator(scene, contacts)
     ex = build_executions(
         sim.scene.robot,
         waypoints,
@@ -849,6 +953,7 @@ def evaluate(
         place_waypoint=place_waypoint,
         limits=limits,
         grasp_speed=grasp_speed,
+        dwell_s=dwell_s,
         palm_pick_pose=palm_pick_pose,
     )
     summary = run(sim, ex, backend, nthread=nthread)

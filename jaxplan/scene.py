@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from .assets import PLANNING_JOINTS, default_scene_xml
-from .collision import Obstacles, SphereSet, obstacles_from_model
+from .collision import Obstacles, RobotSpheres, SphereSet, obstacles_from_model
 from .errors import FrameNotFoundError, SceneError
 from .kinematics import Robot
 from .spheres import body_primitives, fit_spheres
@@ -32,7 +32,8 @@ _OBJECT_SPHERES: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
 @dataclasses.dataclass(frozen=True)
 class Scene:
-    """A loaded scene: the compiled model, the robot in it, the task's names and the start state."""
+    """A loaded scene: the compiled model, the robot in it and its collision spheres, the task's
+    names and the start state."""
 
     path: Path
     """The scene's MJCF file."""
@@ -40,6 +41,8 @@ class Scene:
     """The compiled model (robot, furniture, objects)."""
     robot: Robot
     """Kinematics of the robot, auxiliary joints at their start values."""
+    spheres: RobotSpheres
+    """The robot's collision spheres (``models/hsr/spheres.json``)."""
     pick_object: str
     """Name of the body to pick (it has a free joint)."""
     place_target: str
@@ -184,6 +187,7 @@ def load_scene(
         path=path.resolve(),
         model=model,
         robot=robot,
+        spheres=RobotSpheres.from_file(robot),
         pick_object=pick_object,
         place_target=place_target,
         qpos_start=qpos_start,

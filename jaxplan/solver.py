@@ -43,6 +43,7 @@ from .problem import (
     min_clearance_at,
     pose_error_one,
     pose_residual,
+    tilt_excess,
 )
 
 
@@ -303,7 +304,13 @@ def _lbfgs(robot, problem, Q, lam, config: SolverConfig):
     return Q
 
 
-def _violations(robot, problem, Q):
+def violations(
+    robot: Robot, problem: PlanningProblem, Q: Float[Array, "T N"]
+) -> tuple[Array, Array, Array, Array]:
+    """The largest palm position [m] and rotation [rad] errors at the pose waypoints, the
+    smallest checked clearance over the check points [m], and the largest tilt of the carried
+    object beyond its bound (``problem.tilt_excess``, a cosine): what ``solve`` judges success
+    by."""
     pose = pose_residual(robot, problem, Q)
     pos = jnp.max(jnp.linalg.norm(pose[:, :3], axis=1), initial=0.0)
     rot = jnp.max(jnp.linalg.norm(pose[:, 3:], axis=1), initial=0.0)
@@ -313,7 +320,12 @@ def _violations(robot, problem, Q):
             configs, jnp.arange(problem.num_checks)
         )
     )
-    return pos, rot, clearance
+    tilt = jnp.max(
+        jax.vmap(lambda q, c: tilt_excess(robot, problem, q, c))(
+            configs, jnp.arange(problem.num_checks)
+        )
+    )
+    return pos, rot, clearance, tilt
 
 
 def solve(
@@ -362,9 +374,12 @@ def solve(
     _, Q, lam, _, _, improvement = jax.lax.while_loop(
         keep_going, outer, (jnp.asarray(0), Q, lam, big, big, big)
     )
-    pos, rot, clearance = _violations(robot, problem, Q)
+    pos, rot, clearance, tilt = violations(robot, problem, Q)
     ok = (
-        (pos <= config.position_tolerance) & (rot <= config.rotation_tolerance) & (clearance >= 0.0)
+        (pos <= config.position_tolerance)
+        & (rot <= config.rotation_tolerance)
+        & (clearance >= 0.0)
+        & (tilt <= 0.0)
     )
     # still improving by more than a millimetre-equivalent: out of iterations, not infeasible
     status = jnp.where(
@@ -384,5 +399,8 @@ def solve(
     )
 
 
-solve_batch = jax.jit(jax.vmap(solve, in_axes=(None, None, 0, None)))
-"""``solve`` over a leading seed axis of ``Q0``, compiled once per problem structure."""
+solve_seeds = jax.jit(jax.vmap(solve, in_axes=(None, 0, 0, None)))
+"""The pure compiled core: ``solve_seeds(robot, problems, seeds, solver_config)`` optimises one
+seed (T, 8) per problem, problems stacked along a leading axis (grasps and tasks differ in data,
+not in structure, so seeds of several grasps and tasks share one call), compiled once per
+problem structure."""

@@ -4,22 +4,23 @@ Configurations are random and near the table (base x in [0.2, 0.5] m, y in [-0.2
 [-pi, pi], arm joints uniform in their limits), so that many sphere/obstacle pairs are within the
 margin. Scene: ``jaxplan.default_scene()`` (robot spheres, every obstacle incl. the floor), float32.
 
-Five cells per batch size, each one ``jax.jit`` of ``jax.vmap`` over a one-configuration function
-(batches above ``--chunk`` run as ``jax.lax.map(..., batch_size=chunk)`` to bound memory):
+Eight cells per batch size, each one ``jax.jit`` of ``jax.vmap`` over a one-configuration
+function (batches above ``--chunk`` run as ``jax.lax.map(..., batch_size=chunk)`` to bound
+memory), all on the one collision kernel of ``jaxplan.collision``:
 
-* ``pairs/res``: ``collision_residual_one``, one hinge per checked pair (sphere x obstacle and
-  self pairs);
+* ``pairs/res``: ``collision_residual_one``, one hinge per pair (sphere x obstacle and the
+  partner table's sphere pairs), everything checked;
 * ``pairs/res_jac``: the same plus its Jacobian w.r.t. q (``jax.jacfwd``, 8 columns);
-* ``per_sphere/res`` and ``per_sphere/res_jac``: ``collision_residual_per_sphere_one``, the same
-  penalty folded per sphere (the rows a Gauss-Newton solver would use);
+* ``per_sphere/res`` and ``per_sphere/res_jac``: ``collision_rows`` with everything checked
+  (``check_everything``), the same penalty folded per sphere, its Jacobian by ``jax.jacfwd``;
 * ``per_sphere_carried/res_jac``: per sphere with the pick object held in the hand
   (``attach_object``) and removed from the obstacles;
 * ``solver/res`` and ``solver/res_jac``, ``solver_carried/res_jac``: what the trajectory solver
   evaluates, ``jaxplan.problem.collision_rows_at`` and ``collision_rows_and_jacobian_at`` (rows
   per sphere, the Jacobian in closed form for the ``jacobian_rows`` largest rows and their
-  ``jacobian_pairs`` largest sphere-pair hinges) on the default
-  scene's one-step problem (its margin), at a check point before the pick and at one while
-  carrying.
+  ``jacobian_pairs`` largest sphere-pair hinges) on the default scene's one-step problem
+  (``jaxplan.planner.trajectory_problems``, its margin and masks), at a check point before the
+  pick and at one while carrying.
 
 Each cell is warmed up (compiled) once, then repeated until about ``--budget`` seconds have passed
 (at least 3 and at most ``--repeats`` times); a cell whose outputs would exceed ``--max-gb`` is
@@ -51,19 +52,25 @@ from jaxplan import sample_configurations
 from jaxplan.benchmarking import time_calls, timing_summary
 from jaxplan.collision import (
     attach_object,
+    check_everything,
     collision_residual_one,
-    collision_residual_per_sphere_one,
+    collision_rows,
+    sphere_model,
 )
-from jaxplan.planner import PlanConfig, _problems, resolve_task
+from jaxplan.config import PlanConfig
+from jaxplan.planner import trajectory_problems
 from jaxplan.problem import collision_rows_and_jacobian_at, collision_rows_at
 from jaxplan.results import run_metadata, write_json_atomic
+from jaxplan.task import resolve_task
 
 DEFAULT_BATCHES = (1, 4, 16, 64, 256, 1024, 4096, 16384, 65536)
 QUICK_BATCHES = (1, 16, 256)
 BASE_X = (0.2, 0.5)
 BASE_Y = (-0.2, 0.2)
 GRASP_OFFSET = np.array([0.0, 0.0, 0.06])  # object centre in the palm frame [m]
-RESIDUALS = {"pairs": collision_residual_one, "per_sphere": collision_residual_per_sphere_one}
+
+
+RESIDUALS = {"pairs": collision_residual_one, "per_sphere": collision_rows}
 # (variant, residual function, carried object, op)
 CELLS = (
     ("pairs", "pairs", False, "res"),
@@ -118,14 +125,15 @@ def _over_batch(one, qs, chunk: int):
 
 
 @functools.partial(jax.jit, static_argnames=("residual", "jacobian", "chunk"))
-def batched_residual(robot, qs, obstacles, carried, margin, *, residual, jacobian, chunk):
+def batched_residual(robot, qs, check, margin, *, residual, jacobian, chunk):
     """The residual (and, with ``jacobian``, its Jacobian w.r.t. q) of every configuration in
-    ``qs``: vmap, or ``lax.map`` in chunks of ``chunk`` configurations for larger batches."""
+    ``qs`` for what ``check`` checks: vmap, or ``lax.map`` in chunks of ``chunk``
+    configurations for larger batches."""
     fn = RESIDUALS[residual]
 
     def one(q):
         def r(qq):
-            return fn(robot, qq, obstacles, margin, carried)
+            return fn(robot, check, qq, margin)
 
         if not jacobian:
             return r(q)
@@ -151,39 +159,37 @@ def solver_problem(scene):
     """The default one-step problem of the scene's first grasp, and a check point before the
     pick and one while carrying."""
     task = resolve_task(scene)
-    config = PlanConfig()
-    problem = _problems(task, task.grasps[0], config, scene.q_start, "one-step")["one-step"]
+    problems = trajectory_problems(task, task.grasps[0], PlanConfig(), scene.q_start, "one-step")
+    problem = problems["one-step"]
     carrying = np.flatnonzero(np.asarray(problem.carrying))
     return problem, int(np.flatnonzero(~np.asarray(problem.carrying))[0]), int(carrying[-1])
 
 
-def residual_length(robot, obstacles, carried, residual: str, margin: float) -> int:
+def residual_length(robot, check, residual: str, margin: float) -> int:
     fn = RESIDUALS[residual]
     q = jnp.zeros(robot.num_q, dtype=jnp.float32)
-    return int(jax.eval_shape(lambda qq: fn(robot, qq, obstacles, margin, carried), q).shape[0])
+    return int(jax.eval_shape(lambda qq: fn(robot, check, qq, margin), q).shape[0])
 
 
 # --- checks ---------------------------------------------------------------------------------
 
 
-def checks(robot, obstacles, carried, obstacles_carried, q: np.ndarray, margin: float) -> dict:
+def checks(robot, free, held, q: np.ndarray, margin: float) -> dict:
     """Consistency on a few configurations: equal penalties of both residuals, chunked equals
-    vmapped, and how many rows are active (nonzero) near the table."""
+    vmapped, and how many rows are active (nonzero) near the table (``free``, ``held``: what is
+    checked without and with the carried object)."""
     qs = jnp.asarray(q)
     kw = {"margin": margin}
-    pairs = batched_residual(
-        robot, qs, obstacles, None, residual="pairs", jacobian=False, chunk=len(q), **kw
-    )
+    pairs = batched_residual(robot, qs, free, residual="pairs", jacobian=False, chunk=len(q), **kw)
     per, per_jac = batched_residual(
-        robot, qs, obstacles, None, residual="per_sphere", jacobian=True, chunk=len(q), **kw
+        robot, qs, free, residual="per_sphere", jacobian=True, chunk=len(q), **kw
     )
     per_chunked, jac_chunked = batched_residual(
-        robot, qs, obstacles, None, residual="per_sphere", jacobian=True, chunk=len(q) // 4, **kw
+        robot, qs, free, residual="per_sphere", jacobian=True, chunk=len(q) // 4, **kw
     )
     carried_res = batched_residual(
-        robot, qs, obstacles_carried, carried, residual="per_sphere", jacobian=False,
-        chunk=len(q), **kw,
-    )  # fmt: skip
+        robot, qs, held, residual="per_sphere", jacobian=False, chunk=len(q), **kw
+    )
     pen_pairs = np.sum(np.asarray(pairs, np.float64) ** 2, axis=1)
     pen_per = np.sum(np.asarray(per, np.float64) ** 2, axis=1)
     return {
@@ -207,8 +213,7 @@ def checks(robot, obstacles, carried, obstacles_carried, q: np.ndarray, margin: 
 def bench_cell(ctx: dict, variant, residual, with_object, op, q_dev, args) -> dict:
     batch = q_dev.shape[0]
     robot = ctx["robot"]
-    obstacles = ctx["obstacles_carried"] if with_object else ctx["obstacles"]
-    carried = ctx["carried"] if with_object else None
+    check = ctx["held"] if with_object else ctx["free"]
     length = ctx["lengths"][variant]
     jacobian = op == "res_jac"
     out_bytes = batch * length * (1 + (robot.num_q if jacobian else 0)) * 4
@@ -241,7 +246,7 @@ def bench_cell(ctx: dict, variant, residual, with_object, op, q_dev, args) -> di
             )  # fmt: skip
         return jax.block_until_ready(
             batched_residual(
-                robot, q_timed, obstacles, carried, args.margin,
+                robot, q_timed, check, args.margin,
                 residual=residual, jacobian=jacobian, chunk=args.chunk,
             )
         )  # fmt: skip
@@ -279,7 +284,6 @@ def print_table(rows: list[dict]) -> None:
 
 
 def settings(args, scene, obstacles) -> dict:
-    robot = scene.robot
     return {
         "batch_sizes": args.batch_sizes,
         "max_repeats": args.repeats,
@@ -294,8 +298,8 @@ def settings(args, scene, obstacles) -> dict:
         "jax_x64": bool(jax.config.jax_enable_x64),
         "base_x_range_m": list(BASE_X),
         "base_y_range_m": list(BASE_Y),
-        "robot_spheres": int(robot.sphere_radius.shape[0]),
-        "self_pairs": int(robot.self_pairs.shape[0]),
+        "robot_spheres": int(scene.spheres.radius.shape[0]),
+        "self_pairs": int(scene.spheres.self_pairs.shape[0]),
         "obstacles": list(obstacles.names),
         "pick_object": scene.pick_object,
         "carried_spheres": int(scene.object_spheres(scene.pick_object).radius.shape[0]),
@@ -308,11 +312,12 @@ NOTES = [
     "which compiles), block_until_ready on the outputs; inputs already on the device.",
     "Each cell is one jax.jit of jax.vmap over a one-configuration function; batches above "
     "settings.chunk run as jax.lax.map(fn, qs, batch_size=chunk) (chunked=true).",
-    "pairs: jaxplan.collision.collision_residual_one (hinge per checked pair: robot sphere x "
-    "obstacle, then self pairs; unchecked pairs are rows of zeros). per_sphere: "
-    "collision_residual_per_sphere_one (sqrt of the summed squared hinges per sphere). "
-    "per_sphere_carried: per_sphere with the pick object attached at grasp_offset_in_palm_m "
-    "(identity rotation) and switched off in the obstacles.",
+    "All cells run jaxplan.collision's one kernel. pairs: collision_residual_one (hinge per "
+    "pair, everything checked: sphere x obstacle, then the partner table's sphere pairs; "
+    "unchecked pairs are rows of zeros). per_sphere: collision_rows with check_everything (sqrt "
+    "of the summed squared hinges per sphere), Jacobian by jax.jacfwd. per_sphere_carried: "
+    "per_sphere with the pick object attached at grasp_offset_in_palm_m (identity rotation) and "
+    "switched off in the obstacles.",
     "res_jac: residual and jax.jacfwd Jacobian w.r.t. the 8 planning joints in one call "
     "(jacfwd with has_aux, so the primal is computed once).",
     "residual_entries_per_s = configs_per_s * residual_length; jacobian_entries_per_s = "
@@ -325,7 +330,7 @@ NOTES = [
     "checks.max_diff_chunked_vs_vmap_* confirm the chunked path gives identical results.",
     "Cells with skipped set were not run: their outputs alone would exceed max_output_gb.",
     "solver: jaxplan.problem.collision_rows_at / collision_rows_and_jacobian_at on the default "
-    "scene's one-step PlanningProblem (first grasp, PlanConfig() margin, masks and "
+    "scene's one-step PlanningProblem (trajectory_problems: first grasp, PlanConfig() margin, masks and "
     "jacobian_rows, jacobian_pairs): one row per robot and carried sphere; the Jacobian in "
     "closed form (each hinge's force and moment through its bodies' linear and angular "
     "Jacobians) for the jacobian_rows largest rows and their jacobian_pairs largest pair hinges. "
@@ -341,6 +346,8 @@ def main() -> None:
     obstacles = scene.obstacles()
     carried = attach_object(scene.object_spheres(scene.pick_object), (GRASP_OFFSET, np.eye(3)))
     obstacles_carried = obstacles.without(scene.pick_object)
+    free = check_everything(sphere_model(scene.spheres, robot), obstacles)
+    held = check_everything(sphere_model(scene.spheres, robot, carried), obstacles_carried)
     problem, free_point, carry_point = solver_problem(scene)
     solver_length = int(
         jax.eval_shape(
@@ -353,16 +360,13 @@ def main() -> None:
         "free_point": free_point,
         "carry_point": carry_point,
         "robot": robot,
-        "obstacles": obstacles,
-        "obstacles_carried": obstacles_carried,
-        "carried": carried,
+        "free": free,
+        "held": held,
         "times": {},
         "lengths": {
-            "pairs": residual_length(robot, obstacles, None, "pairs", args.margin),
-            "per_sphere": residual_length(robot, obstacles, None, "per_sphere", args.margin),
-            "per_sphere_carried": residual_length(
-                robot, obstacles_carried, carried, "per_sphere", args.margin
-            ),
+            "pairs": residual_length(robot, free, "pairs", args.margin),
+            "per_sphere": residual_length(robot, free, "per_sphere", args.margin),
+            "per_sphere_carried": residual_length(robot, held, "per_sphere", args.margin),
             "solver": solver_length,
             "solver_carried": solver_length,
         },
@@ -371,7 +375,7 @@ def main() -> None:
         np.float32
     )
     q_check = sample_configurations(robot, 256, args.seed + 1, BASE_X, BASE_Y).astype(np.float32)
-    check = checks(robot, obstacles, carried, obstacles_carried, q_check, args.margin)
+    check = checks(robot, free, held, q_check, args.margin)
 
     rows = []
     for batch in args.batch_sizes:

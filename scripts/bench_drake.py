@@ -1,7 +1,7 @@
 """Drake side by side: the one-step pick-and-place problem of jaxplan solved by SNOPT.
 
 For randomised tasks (``jaxplan.scenarios.random_scene(seed)``, seeds 0..N-1) the one-step
-problem is the planner's own (``jaxplan.planner._prepare``, which ``plan`` runs: T = 10 waypoints,
+problem is the planner's own (``jaxplan.planner.prepare``, which ``plan`` runs: T = 10 waypoints,
 pick at 5, place at 10, ``PlanConfig``'s check points and margin, the same spheres, obstacles,
 masks and per-grasp pose targets), handed to Drake's ``MathematicalProgram``:
 
@@ -12,8 +12,9 @@ masks and per-grasp pose targets), handed to Drake's ``MathematicalProgram``:
   of ``R_target^T R``), 6 rows each, value and Jacobian from JAX;
 - collision: at each of jaxplan's check points (the waypoints and ``interp_points`` points inside
   every segment), one row per sphere (robot and carried object): the smallest clearance over the
-  pairs jaxplan checks for that sphere there (obstacles through the same masks, and the sphere
-  pairs the partner table lists under it), ``>= margin``. All rows ``>= margin`` holds iff
+  pairs jaxplan checks for that sphere there (``jaxplan.problem.checked_distances_at``: the
+  solver's collision kernel with the check point's masks; obstacles, and the sphere pairs the
+  partner table lists under the sphere), ``>= margin``. All rows ``>= margin`` holds iff
   jaxplan's collision rows (``sqrt`` of the summed squared hinges) are all zero; every attempt
   checks this equivalence, and the smallest row against ``min_clearance_at``, on its result.
   ``--rows link`` / ``check`` take the minimum per link / per check point instead.
@@ -39,8 +40,6 @@ task). Run from the repository root::
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import inspect
 import os
 import statistics
 import tempfile
@@ -54,19 +53,22 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.solvers import CommonSolverOption, MathematicalProgram, SnoptSolver, SolverOptions
 
-from jaxplan.planner import PlanConfig, _prepare, verify_trajectory
+from jaxplan.collision import GROUP_CARRIED
+from jaxplan.config import PlanConfig
+from jaxplan.planner import prepare
 from jaxplan.problem import (
     PlanningProblem,
-    _box_distance_and_gradient,
-    _sphere_centres,
+    checked_distances_at,
     collision_rows_at,
     cost_residual,
     min_clearance_at,
     pose_error_one,
+    tilt_row,
 )
 from jaxplan.results import run_metadata, write_json_atomic
 from jaxplan.scenarios import random_scene
-from jaxplan.solver import _violations
+from jaxplan.solver import violations
+from jaxplan.verify import verify_trajectory
 
 UNCHECKED = 10.0
 """Clearance reported for a sphere with no checked pair at a check point [m] (a constant row)."""
@@ -103,35 +105,16 @@ def parse_args() -> argparse.Namespace:
 
 def _checked_clearances(robot, problem: PlanningProblem, q, c):
     """Every clearance jaxplan checks at check point ``c``, per sphere: (S, O + K) with +inf
-    where a pair is not checked, and the gradient of each w.r.t. q, (S, O + K, N). The masks are
-    those of ``jaxplan.problem._collision_terms``."""
-    centres = _sphere_centres(robot, problem, q)
-    dcentres = jax.jacfwd(lambda x: _sphere_centres(robot, problem, x))(q)  # (S, 3, N)
-    radius = problem.sphere_radius
-    active = jnp.stack(
-        [
-            problem.robot_active[c],
-            problem.hand_active[c],
-            problem.carried_active[c] & problem.carrying[c],
-        ]
-    )
-    obs_mask = active[problem.sphere_group] & ~(
-        problem.sphere_skip_planes[:, None] & problem.obstacles.is_plane[None]
-    )
-    obs_mask = obs_mask & problem.obstacles.active[None]
-    d, g = _box_distance_and_gradient(centres, problem.obstacles)
-    d_obs = jnp.where(obs_mask, d - radius[:, None], jnp.inf)
-    j_obs = jnp.einsum("soi,sin->son", g, dcentres)
-    partner = problem.partner
-    pair_mask = problem.partner_valid & (~problem.partner_needs_carry | problem.carrying[c])
-    diff = centres[:, None, :] - centres[partner]
-    dist2 = jnp.sum(diff**2, axis=-1)
-    pos = dist2 > 0
-    dist = jnp.sqrt(jnp.where(pos, dist2, 1.0)) * pos
-    u = diff / jnp.where(pos, dist, 1.0)[..., None]
-    d_pair = jnp.where(pair_mask, dist - radius[:, None] - radius[partner], jnp.inf)
-    j_pair = jnp.einsum("ski,skin->skn", u, dcentres[:, None] - dcentres[partner])
-    return jnp.concatenate([d_obs, d_pair], axis=1), jnp.concatenate([j_obs, j_pair], axis=1)
+    where a pair is not checked (``checked_distances_at``: obstacles, then the partner slots),
+    and the gradient of each w.r.t. q, (S, O + K, N) (zero where unchecked)."""
+
+    def distances(x):
+        checked = checked_distances_at(robot, problem, x, c)
+        d = jnp.concatenate([checked.obstacle, checked.pair], axis=1)
+        return d, d
+
+    jac, d = jax.jacfwd(distances, has_aux=True)(q)
+    return d, jac
 
 
 def sphere_clearance_rows(robot, problem: PlanningProblem, q, c):
@@ -158,13 +141,13 @@ def _collision_eval(robot, problem, q, c, groups):
 def row_groups(problem: PlanningProblem, rows: str) -> np.ndarray:
     """Which spheres each collision row takes the minimum over, (G, S): one row per sphere, per
     link (the carried object's spheres form their own group) or per check point."""
-    body = np.asarray(problem.sphere_body)
+    body = np.asarray(problem.spheres.body)
     num = body.shape[0]
     if rows == "sphere":
         return np.eye(num, dtype=bool)
     if rows == "check":
         return np.ones((1, num), dtype=bool)
-    key = np.where(np.asarray(problem.sphere_group) == 2, -1, body)
+    key = np.where(np.asarray(problem.spheres.group) == GROUP_CARRIED, -1, body)
     return key[None, :] == np.unique(key)[:, None]
 
 
@@ -198,7 +181,7 @@ def _consistency(robot, problem, Q):
         rows = jnp.sqrt(jnp.sum(hinge**2, axis=1))
         value, _ = sphere_clearance_rows(robot, problem, q, c)
         return (
-            jnp.max(jnp.abs(rows - collision_rows_at(robot, problem, q, c))),
+            jnp.max(jnp.abs(rows - collision_rows_at(robot, problem, q, c)[:-1])),  # less tilt
             jnp.abs(jnp.min(value) - min_clearance_at(robot, problem, q, c)),
             jnp.any((value >= problem.margin) != (rows == 0)),
         )
@@ -320,7 +303,28 @@ def build_program(robot, problem: PlanningProblem, counter: Counter, rows: str =
             np.concatenate([Q[t - 1] for t, _ in blocks]),
             f"collision_{c}",
         )
+        if bool(problem.carrying[c]):  # the carried object's tilt bound, as jaxplan's row
+
+            def tilt_fn(xv, coef=coef, offset=offset, c=c):
+                q = coef @ xv.reshape(len(coef), n) + offset
+                value, jac = _tilt_eval(robot, problem, jnp.asarray(q), c)
+                jac = np.asarray(jac)
+                return np.asarray(value), np.concatenate([s * jac for s in coef], axis=1)
+
+            prog.AddConstraint(
+                _autodiff_constraint(tilt_fn, counter),
+                np.zeros(1),
+                np.zeros(1),
+                np.concatenate([Q[t - 1] for t, _ in blocks]),
+                f"tilt_{c}",
+            )
     return prog, Q
+
+
+@jax.jit
+def _tilt_eval(robot, problem, q, c):
+    """jaxplan's tilt row (zero within the bound) and its gradient at one check point."""
+    return tilt_row(robot, problem, q, c), jax.jacfwd(lambda x: tilt_row(robot, problem, x, c))(q)
 
 
 def snopt_version() -> str:
@@ -357,7 +361,7 @@ def _assess(robot, problem, Q):
     clearance) as the jaxplan solver reports them, the joint-step cost, and the consistency of
     this script's rows with jaxplan's."""
     return (
-        _violations(robot, problem, Q),
+        violations(robot, problem, Q),
         jnp.sum(cost_residual(problem, Q) ** 2),
         _consistency(robot, problem, Q),
         _between_checks(robot, problem, Q),
@@ -365,16 +369,12 @@ def _assess(robot, problem, Q):
 
 
 def prepare_task(seed: int, config: PlanConfig, restarts: int) -> dict:
-    """The planner's own preparation of scene ``seed`` for ``restarts`` seeds (``_prepare``, as
+    """The planner's own preparation of scene ``seed`` for ``restarts`` seeds (``prepare``, as
     ``plan(random_scene(seed), num_seeds=restarts, key=seed)`` does it: task, problems, IK per
     grasp, grasps by reachability, pick/place pairs, interpolated seeds with noise), timed."""
     t0 = time.perf_counter()
     scene = random_scene(seed)
-    # ``_prepare`` is private and changing: it takes a pre-resolved ``task`` in newer versions
-    optional = {"task": None} if "task" in inspect.signature(_prepare).parameters else {}
-    prep = _prepare(
-        scene, mode="one-step", num_seeds=restarts, key=seed, config=config, mesh=None, **optional
-    )
+    prep = prepare(scene, "one-step", restarts, seed, config)
     return {
         "task": prep.task,
         "problems": prep.problems,
@@ -403,21 +403,23 @@ def solve_attempt(prepared: dict, k: int, rows: str, config, solver, options) ->
         lower, upper = np.asarray(problem.q_lower), np.asarray(problem.q_upper)
         bound_violation = float(np.max(np.maximum(lower - raw, 0) + np.maximum(raw - upper, 0)))
         waypoints = np.clip(raw, lower, upper)
-        (pos, rot, clearance), cost, gaps, between = jax.tree_util.tree_map(
+        (pos, rot, clearance, tilt), cost, gaps, between = jax.tree_util.tree_map(
             np.asarray, _assess(robot, problem, jnp.asarray(waypoints))
         )
     full = np.concatenate([np.asarray(task.scene.q_start)[None], waypoints])
+    shape = config.problem
     report = verify_trajectory(
-        task, full, config.pick_waypoint, config.num_waypoints, task.grasps[g]
-    )
+        task, full, shape.pick_waypoint, shape.num_waypoints, task.grasps[g],
+        resolution=config.verification.resolution,
+    )  # fmt: skip
     snopt_ok = bool(result.is_success())
     return {
         "seed_index": k,
         "grasp": g,
         "snopt_info": int(result.get_solver_details().info),
         "snopt_success": snopt_ok,
-        "verified": bool(report["ok"]),
-        "success": snopt_ok and bool(report["ok"]),
+        "verified": bool(report.ok),
+        "success": snopt_ok and bool(report.ok),
         "cost": float(cost),
         "snopt_s": t_end - t_solve,
         "setup_s": t_solve - t_setup,
@@ -427,12 +429,13 @@ def solve_attempt(prepared: dict, k: int, rows: str, config, solver, options) ->
             "position_error_m": float(pos),
             "rotation_error_rad": float(rot),
             "min_clearance_m": float(clearance),
+            "tilt_excess": float(tilt),
             "between_checks_min_clearance_m": float(np.min(between)),
             "between_checks_per_segment_m": between.tolist(),
         },
         "bound_violation_clipped": bound_violation,
-        "verification_problems": report["problems"],
-        "pose_errors": report["pose_errors"],
+        "verification_problems": list(report.problems),
+        "pose_errors": {k: list(v) for k, v in report.pose_errors.items()},
         "consistency": {
             "max_row_gap": float(np.max(gaps[0])),
             "max_min_clearance_gap": float(np.max(gaps[1])),
@@ -547,12 +550,8 @@ def main() -> None:
         "restarts": args.restarts,
         "collision_rows": args.rows,
         "snopt_options": snopt_options(args),
-        "plan_config": {
-            k: v for k, v in dataclasses.asdict(config).items() if k not in ("solver", "ik_solver")
-        },
-        "verify_resolution_m": inspect.signature(verify_trajectory)
-        .parameters["resolution"]
-        .default,
+        "plan_config": config.to_record(),
+        "verify_resolution_m": config.verification.resolution,
         "jax_precision": "float64 in the Drake callbacks; seeding (jaxplan IK) in float32",
         "times": "snopt_s: the Solve calls (callbacks included); drake_s: casting the problem, "
         "building the program and Solve; seed_s: jaxplan's IK seeding (median skips the first "

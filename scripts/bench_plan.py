@@ -11,7 +11,7 @@ and randomised tasks.
   (its JSON, ``--drake``) are compared task by task: successes and median planning time.
 
 Planning time is wall time from the scene to the verified plan (IK, seeds, the solve and the
-MuJoCo verification); simulated execution is off here (``PlanConfig(simulate=False)``: it is
+MuJoCo verification); simulated execution is off here (``PlanConfig().replace(simulate=False)``: it is
 measured by ``scripts/bench_rollout.py``). Run from the repository root::
 
     python scripts/bench_plan.py --seeds 1 16 64 --tasks 100            # this CPU
@@ -22,6 +22,7 @@ measured by ``scripts/bench_rollout.py``). Run from the repository root::
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import os
 import statistics
@@ -34,13 +35,13 @@ from pathlib import Path
 import jax
 
 import jaxplan
-from jaxplan.planner import MODES, PlanConfig
-from jaxplan.planner import plan as _plan
-from jaxplan.planner import plan_many as _plan_many
+from jaxplan import MODES, PlanConfig
+from jaxplan import plan as _plan
+from jaxplan import plan_many as _plan_many
 from jaxplan.results import run_metadata, write_json_atomic
 from jaxplan.scenarios import random_scene
 
-CONFIG = PlanConfig(simulate=False)
+CONFIG = PlanConfig().replace(simulate=False)
 
 
 def plan(*args, **kwargs):
@@ -170,6 +171,27 @@ def drake_side_by_side(record: dict, drake_path: Path) -> dict | None:
     }
 
 
+class PhaseClock:
+    """The planner's phases (``plan(..., progress=...)``: task, IK, solve, verify, simulate)
+    timed by the progress reports: each phase lasts until the next one starts."""
+
+    def __init__(self):
+        self.marks: list[tuple[str, float]] = []
+
+    def __call__(self, phase: str, message: str = "") -> None:
+        self.marks.append((phase, time.perf_counter()))
+
+    def kwargs(self) -> dict:
+        """``progress=`` for planners that take it (the parent revision's does not)."""
+        return {"progress": self} if "progress" in inspect.signature(_plan).parameters else {}
+
+    def done(self) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for (phase, t0), (_, t1) in zip(self.marks, self.marks[1:], strict=False):
+            out[phase] = out.get(phase, 0.0) + t1 - t0
+        return out
+
+
 def main() -> None:
     args = parse_args()
     if args.child:
@@ -202,11 +224,18 @@ def main() -> None:
             plan(scene, mode=mode, num_seeds=seeds, key=100)  # compile in this process
             warm = []
             for k in range(args.repeats):
+                phases = PhaseClock()
                 start = time.perf_counter()
-                result = plan(scene, mode=mode, num_seeds=seeds, key=1 + k)
-                warm.append(outcome(result, time.perf_counter() - start))
+                result = plan(scene, mode=mode, num_seeds=seeds, key=1 + k, **phases.kwargs())
+                warm.append(
+                    {**outcome(result, time.perf_counter() - start), "phases_s": phases.done()}
+                )
             row["warm"] = warm
             row["warm_median_s"] = statistics.median(w["wall_s"] for w in warm)
+            row["warm_phases_median_s"] = {
+                name: statistics.median(w["phases_s"].get(name, 0.0) for w in warm)
+                for name in dict.fromkeys(p for w in warm for p in w["phases_s"])
+            }
             row["warm_success"] = sum(w["verified_success"] for w in warm) / len(warm)
             rows.append(row)
             cold = row.get("cold_no_cache", {}).get("wall_s", float("nan"))

@@ -41,7 +41,7 @@ from jaxplan.results import run_metadata, write_json_atomic
 
 FIXTURE = Path(__file__).resolve().parent.parent / "tests" / "data" / "rollout_plans.json"
 PICK = 5
-GRASP_SPEED = 0.005
+GRASP_SPEED = execution.GRASP_SPEED  # the default, as plan() uses it
 FIXED = (0, PICK - 1, PICK)  # start, pre-grasp, pick; the place (last) too
 
 

@@ -40,7 +40,7 @@ def child(args) -> None:
     import jax
 
     import jaxplan
-    from jaxplan.planner import PlanConfig, plan_many
+    from jaxplan import PlanConfig, plan_many
     from jaxplan.sharding import batch_mesh
 
     devices = jax.devices()
@@ -48,7 +48,7 @@ def child(args) -> None:
         raise SystemExit(f"asked for {args.child} devices, JAX sees {len(devices)}")
     mesh = batch_mesh(devices[: args.child])
     scenes = [jaxplan.random_scene(i) for i in range(args.tasks)]
-    config = PlanConfig(simulate=False)
+    config = PlanConfig().replace(simulate=False)
     plan_many(scenes, num_seeds=args.seeds, key=0, config=config, mesh=mesh)  # compile
     times, successes = [], 0
     for k in range(args.repeats):

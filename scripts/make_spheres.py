@@ -12,7 +12,8 @@ Writes ``models/hsr/spheres.json``:
 - ``self_collision_sphere_pairs``: the sphere pairs of those link pairs that came within
   ``SPHERE_PAIR_RANGE`` of each other in the samples (the others are never near: not checked);
 - ``skip_planes`` (links not checked against planes: the base drives on the floor) and
-  ``hand_links`` (links that hold a carried object);
+  ``hand_links`` (links that hold a carried object: the one definition of the hand, read as
+  ``jaxplan.collision.RobotSpheres.hand_links``);
 - ``report``: per link the sphere count, coverage and protrusion; per candidate pair why it was
   kept or dropped, with its collision rate.
 
@@ -34,7 +35,7 @@ import numpy as np
 
 import jaxplan
 from jaxplan.collision import sphere_pair_clearance
-from jaxplan.kinematics import Robot, _fk_one
+from jaxplan.kinematics import Robot, forward_kinematics
 from jaxplan.results import write_json_atomic
 from jaxplan.spheres import body_primitives, fit_spheres
 
@@ -141,14 +142,11 @@ def collision_rates(
 
     @jax.jit
     def pair_hits(qb, ab):
-        def one(qq, aa):
-            pos, rot = _fk_one(robot, qq, aa)
-            world = pos[link] + jnp.einsum("sij,sj->si", rot[link], center)
-            return sphere_pair_clearance(
-                world[flat_i], radius[flat_i], world[flat_j], radius[flat_j]
-            )
-
-        d = jax.vmap(one)(qb, ab)
+        pos, rot = forward_kinematics(robot, qb, ab)
+        world = pos[:, link] + jnp.einsum("nsij,sj->nsi", rot[:, link], center)
+        d = sphere_pair_clearance(
+            world[:, flat_i], radius[flat_i], world[:, flat_j], radius[flat_j]
+        )
         hit = jax.vmap(lambda x: jax.ops.segment_min(x, owner, num_segments=len(pairs)) < 0.0)(d)
         return jnp.sum(hit, axis=0), jnp.min(d, axis=0)
 
@@ -174,7 +172,7 @@ def main() -> None:
 
     start = time.time()
     model = mujoco.MjModel.from_xml_path(str(jaxplan.hsr_xml()))
-    bare = Robot.from_model(model, spheres=None)
+    bare = Robot.from_model(model)
     print("fitting spheres:")
     spheres, link_report = fit_links(model, bare)
     links = list(link_report)

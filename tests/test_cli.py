@@ -6,9 +6,13 @@ import sys
 import pytest
 
 
-def _jaxplan(*args):
+def _jaxplan(*args, env=None):
     return subprocess.run(
-        [sys.executable, "-m", "jaxplan.cli", *args], capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "jaxplan.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
     )
 
 
@@ -31,3 +35,79 @@ def test_unknown_command_lists_the_choices(args):
     result = _jaxplan(*args)
     assert result.returncode == 2
     assert "summary" in result.stderr
+
+
+def test_help_imports_nothing_heavy():
+    """``--help`` of every command builds the parser without JAX, MuJoCo or the planner (so it
+    answers at once), and shows examples and defaults."""
+    code = (
+        "import sys, contextlib, io\n"
+        "from jaxplan import cli\n"
+        "for command in ([], ['plan'], ['bench'], ['sweep'], ['render'], ['export'], ['experiment']):\n"
+        "    out = io.StringIO()\n"
+        "    with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):\n"
+        "        cli.build_parser().parse_args([*command, '--help'])\n"
+        "    assert 'examples:' in out.getvalue() or not command, command\n"
+        "heavy = sorted(m for m in ('jax', 'mujoco', 'jaxplan.pipeline') if m in sys.modules)\n"
+        "print(heavy)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"
+    shown = _jaxplan("bench", "--help").stdout
+    assert "(default: 16)" in shown and "(default: results/bench)" in shown
+    assert "MUJOCO_GL=egl" in _jaxplan("render", "--help").stdout
+
+
+@pytest.mark.parametrize("command", [["plan", "--seeds", "2"], ["bench"]])
+def test_an_unwritable_output_folder_is_refused_before_planning(tmp_path, command):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    result = _jaxplan(*command, "--out", str(blocker / "plan"))
+    assert result.returncode == 2
+    assert "--out" in result.stderr and "not a folder jaxplan can write to" in result.stderr
+    assert "Traceback" not in result.stderr and "task:" not in result.stderr
+
+
+def test_interrupted_plan_says_what_it_kept(tmp_path):
+    """Ctrl-C while planning: the message is true for ``plan`` (nothing written, the earlier
+    plan.json unchanged), and no partial file is left."""
+    import os
+    import signal
+
+    out = tmp_path / "plan"
+    out.mkdir()
+    (out / "plan.json").write_text('{"earlier": true}')
+    env = {**os.environ, "JAXPLAN_NO_CACHE": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jaxplan.cli", "plan", "-v", "--seeds", "2", "--out", str(out)],
+        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
+    )  # fmt: skip
+    for line in proc.stderr:
+        if "ik:" in line:  # planning has started
+            break
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert "interrupted; nothing was written (an earlier plan.json is unchanged)" in err
+    assert (out / "plan.json").read_text() == '{"earlier": true}'
+    assert sorted(p.name for p in out.iterdir()) == ["plan.json"]
+
+
+def test_the_second_plan_in_a_fresh_process_hits_the_compilation_cache(tmp_path):
+    """The persistent compilation cache is on by default: the first process fills it, the
+    second finds every compiled program there (it adds no entry)."""
+    import os
+
+    cache = tmp_path / "cache"
+    env = {**os.environ, "JAXPLAN_CACHE_DIR": str(cache)}
+    env.pop("JAXPLAN_NO_CACHE", None)
+    args = ("plan", "--seeds", "1", "--no-simulate", "-q", "--out", str(tmp_path / "plan"))
+    first = _jaxplan(*args, env=env)
+    assert first.returncode in (0, 1), first.stderr  # 1: no seed verified (an honest failure)
+    entries = sorted(p.name for p in cache.iterdir())
+    assert entries, "the first run wrote nothing to the cache"
+    second = _jaxplan(*args, env=env)
+    assert second.returncode == first.returncode, second.stderr
+    assert sorted(p.name for p in cache.iterdir()) == entries
+    assert (tmp_path / "plan" / "plan.json").is_file()

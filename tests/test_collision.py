@@ -1,4 +1,9 @@
-"""The sphere collision model against MuJoCo's own collision detection and finite differences."""
+"""The sphere collision model against MuJoCo's own collision detection and finite differences.
+
+Every number here comes from the collision kernel the solver runs (``jaxplan.collision``):
+``box_distance_and_gradient`` against ``mj_geomDistance``, ``min_clearance`` against MuJoCo's
+contacts, and the reference clearances against the solver's rows.
+"""
 
 import jax
 import jax.numpy as jnp
@@ -11,14 +16,18 @@ import jaxplan
 from jaxplan import collision
 from jaxplan.collision import (
     attach_object,
+    box_distance_and_gradient,
+    check_everything,
+    checked_distances,
     clearances,
     collision_residual_one,
-    collision_residual_per_sphere_one,
+    collision_rows,
     obstacles_from_model,
     robot_spheres,
-    sphere_obstacle_clearance,
+    sphere_model,
     sphere_pair_clearance,
 )
+from jaxplan.problem import build_problem, collision_rows_at, min_clearance_at
 
 SHAPES_XML = """
 <mujoco>
@@ -56,12 +65,19 @@ def test_sphere_distances_match_mj_geom_distance(target):
         anchor = data.mocap_pos[mocap] if mocap >= 0 else np.array([0.0, 0.0, -3.0])
         data.mocap_pos[0] = anchor + rng.uniform(-0.3, 0.3, size=3)
         mujoco.mj_kinematics(model, data)
-        want = mujoco.mj_geomDistance(model, data, probe, goal, 10.0, None)
         obstacles = obstacles_from_model(model, data, exclude_bodies=("probe",))
-        got = sphere_obstacle_clearance(
-            jnp.asarray(data.geom_xpos[probe]), jnp.asarray(radius), obstacles
-        )[obstacles.index(target)]
+        fromto = np.zeros(6)
+        want = mujoco.mj_geomDistance(model, data, probe, goal, 10.0, fromto)
+        distance, gradient = box_distance_and_gradient(
+            jnp.asarray(data.geom_xpos[probe])[None], obstacles
+        )
+        got = distance[0, obstacles.index(target)] - radius
         assert abs(float(got) - want) < 1e-6, (target, float(got), want)
+        if want > 0.01:  # apart: the gradient points from the target's nearest point to the probe
+            away = fromto[:3] - fromto[3:]
+            np.testing.assert_allclose(
+                gradient[0, obstacles.index(target)], away / np.linalg.norm(away), atol=1e-4
+            )
         checked += 1
         penetrating += want < 0
     assert penetrating > 10  # both sides of the surface were exercised
@@ -89,8 +105,9 @@ def _robot_contacts(scene, data):
 
 
 def test_no_false_free_on_10000_random_configurations(scene, robot):
-    """Wherever jaxplan reports every clearance >= 0, MuJoCo's collision detection on the real
-    geoms finds no robot-scene or robot-robot contact (its excluded pairs are the allowed ones)."""
+    """Wherever the solver's kernel reports every clearance >= 0 (the minimum of its
+    ``checked_distances``, what the solver's success test takes), MuJoCo's collision detection on the real geoms finds no
+    robot-scene or robot-robot contact (its excluded pairs are the allowed ones)."""
     count = 10_000
     rng = np.random.default_rng(11)
     qs = random_configurations(robot, count, seed=12)
@@ -99,8 +116,9 @@ def test_no_false_free_on_10000_random_configurations(scene, robot):
     aux_range = np.array([scene.model.joint(n).range for n in robot.aux_joint_names])
     auxes = rng.uniform(aux_range[:, 0], aux_range[:, 1], size=(count, len(aux_range)))
     obstacles = scene.obstacles()
+    check = check_everything(sphere_model(scene.spheres, robot), obstacles)
     minimum = np.asarray(
-        jax.vmap(lambda c: c.minimum())(clearances(robot, qs, obstacles, aux=auxes))
+        jax.jit(jax.vmap(lambda q, a: checked_distances(robot, check, q, a).minimum()))(qs, auxes)
     )
     free = np.flatnonzero(minimum >= 0.0)
     false_free, near = [], 0
@@ -124,16 +142,14 @@ def test_spheres_cover_their_links(scene, robot):
     """Every surface sample of every robot collision geom lies inside a sphere of its link."""
     from jaxplan.spheres import body_primitives, surface_samples
 
+    spheres = scene.spheres
     for b, name in enumerate(robot.body_names):
         prims = body_primitives(scene.model, scene.model.body(name).id)
         if not prims:
             continue
         samples = surface_samples(prims, spacing=0.01, seed=123)  # not the fitting's samples
-        mine = np.asarray(robot.sphere_body) == b
-        centers, radii = (
-            np.asarray(robot.sphere_center)[mine],
-            np.asarray(robot.sphere_radius)[mine],
-        )
+        mine = np.asarray(spheres.body) == b
+        centers, radii = np.asarray(spheres.center)[mine], np.asarray(spheres.radius)[mine]
         gap = np.min(np.linalg.norm(samples[:, None] - centers[None], axis=2) - radii[None], axis=1)
         assert gap.max() <= 0.002, (name, gap.max())
 
@@ -152,7 +168,7 @@ def test_sphere_count_and_protrusion_report():
     assert {"hand_l_finger_link", "hand_r_finger_link"} <= links
 
 
-def test_self_collision_pairs_are_computed_not_adjacent(robot):
+def test_self_collision_pairs_are_computed_not_adjacent(scene, robot):
     import json
 
     data = json.loads(jaxplan.hsr_spheres().read_text())
@@ -161,29 +177,48 @@ def test_self_collision_pairs_are_computed_not_adjacent(robot):
     assert decisions["arm_flex_link / torso_lift_link"] == "never collides"
     for a, b in data["self_collision_pairs"]:
         assert decisions[f"{a} / {b}"] == "checked"
-    assert robot.self_pairs.shape[0] > 0
-    body = np.asarray(robot.sphere_body)
-    pairs = np.asarray(robot.self_pairs)
+    assert scene.spheres.self_pairs.shape[0] > 0
+    body = np.asarray(scene.spheres.body)
+    pairs = np.asarray(scene.spheres.self_pairs)
     for a, b in body[pairs]:
         assert robot.body_parent[a] != b and robot.body_parent[b] != a
 
 
-def test_robot_spheres_follow_the_links(robot):
+def test_robot_spheres_follow_the_links(scene, robot):
+    spheres = scene.spheres
     qs = random_configurations(robot, 5, seed=13)
-    centers, radii = robot_spheres(robot, qs)
+    centers, radii = robot_spheres(robot, spheres, qs)
     positions, rotations = jaxplan.forward_kinematics(robot, qs)
-    body = np.asarray(robot.sphere_body)
+    body = np.asarray(spheres.body)
     want = np.asarray(positions)[:, body] + np.einsum(
-        "bsij,sj->bsi", np.asarray(rotations)[:, body], np.asarray(robot.sphere_center)
+        "bsij,sj->bsi", np.asarray(rotations)[:, body], np.asarray(spheres.center)
     )
     np.testing.assert_allclose(centers, want, atol=1e-12)
-    np.testing.assert_allclose(radii[0], robot.sphere_radius)
+    np.testing.assert_allclose(radii[0], spheres.radius)
+
+
+def test_hand_is_the_spheres_of_the_hand_links(scene, robot):
+    """``RobotSpheres.hand_links`` (the file's ``hand_links``) is the one definition of the
+    hand: its spheres are those on these links, and they form the kernel's hand group."""
+    spheres = scene.spheres
+    assert spheres.hand_links == (
+        "wrist_roll_link", "hand_palm_link", "hand_l_finger_link", "hand_r_finger_link"
+    )  # fmt: skip
+    links = np.array(robot.body_names)[np.asarray(spheres.body)]
+    np.testing.assert_array_equal(spheres.in_hand, np.isin(links, spheres.hand_links))
+    assert 0 < int(np.sum(spheres.in_hand)) < len(links)
+    model = sphere_model(spheres, robot)
+    np.testing.assert_array_equal(np.asarray(model.group) == collision.GROUP_HAND, spheres.in_hand)
+    with pytest.raises(jaxplan.FrameNotFoundError, match="available"):
+        collision.RobotSpheres.from_file(robot, {"spheres": [{"link": "tail", "center": [0, 0, 0],
+                                                             "radius": 0.1}],
+                                                 "self_collision_sphere_pairs": []})  # fmt: skip
 
 
 def test_excluding_and_adding_objects(scene, robot):
     obstacles = scene.obstacles()
     without = obstacles.without(scene.pick_object)
-    c = clearances(robot, scene.q_start, without)
+    c = clearances(robot, scene.spheres, scene.q_start, without)
     assert np.all(np.isinf(np.asarray(c.robot_scene)[:, without.index("juice_box")]))
     assert np.all(np.isfinite(np.asarray(c.robot_scene)[:, without.index("soup_can")]))
     with pytest.raises(jaxplan.FrameNotFoundError, match="available"):
@@ -197,7 +232,7 @@ def test_excluding_and_adding_objects(scene, robot):
     )
     more = obstacles.concatenate(extra)
     assert len(more) == len(obstacles) + 1
-    c = clearances(robot, scene.q_start, more)
+    c = clearances(robot, scene.spheres, scene.q_start, more)
     assert float(np.min(np.asarray(c.robot_scene)[:, more.index("crate")])) < 0  # it is in the hand
 
 
@@ -208,8 +243,8 @@ def test_carried_object_moves_with_the_hand_and_skips_the_fingers(scene, robot):
     carried = attach_object(spheres, (np.array([0.0, 0.0, 0.06]), np.eye(3)))
     obstacles = scene.obstacles().without(scene.pick_object)
     q = scene.q_start
-    c = clearances(robot, q, obstacles, carried)
-    hand = np.asarray(robot.sphere_holds_object)
+    c = clearances(robot, scene.spheres, q, obstacles, carried)
+    hand = np.asarray(scene.spheres.in_hand)
     assert np.all(np.isinf(np.asarray(c.object_robot)[:, hand]))
     assert np.all(np.isfinite(np.asarray(c.object_robot)[:, ~hand]))
     # compare with MuJoCo: put the real box where the carried spheres say it is
@@ -231,7 +266,7 @@ def test_carried_object_moves_with_the_hand_and_skips_the_fingers(scene, robot):
     # moving the arm moves the object
     q2 = q.copy()
     q2[robot.planning_joint_names.index("arm_lift_joint")] += 0.2
-    c2 = clearances(robot, q2, obstacles, carried)
+    c2 = clearances(robot, scene.spheres, q2, obstacles, carried)
     lift = (
         np.asarray(c2.object_scene)[:, obstacles.index("floor")]
         - np.asarray(c.object_scene)[:, obstacles.index("floor")]
@@ -263,11 +298,12 @@ def test_gradients_are_finite_at_contact_and_coincident_centres():
 @pytest.mark.parametrize("smooth", [True, False])
 def test_residual_gradient_against_central_differences(scene, robot, smooth):
     obstacles = scene.obstacles()
+    check = check_everything(sphere_model(scene.spheres, robot), obstacles)
     qs = random_configurations(robot, 10, seed=14)
     qs[:, 0], qs[:, 1] = 0.35, 0.0  # near the table
 
     def residual(q):
-        return collision_residual_one(robot, q, obstacles, 0.05, smooth=smooth)
+        return collision_residual_one(robot, check, q, 0.05, smooth=smooth)
 
     jac = jax.jit(jax.jacfwd(residual))
     h = 1e-6
@@ -282,21 +318,81 @@ def test_residual_gradient_against_central_differences(scene, robot, smooth):
             np.testing.assert_allclose(np.asarray(jac(q))[active, k], fd[active], atol=1e-6)
 
 
-def test_per_sphere_residual_has_the_same_penalty(scene, robot):
+def test_per_sphere_rows_have_the_same_penalty(scene, robot):
+    """The kernel's rows (one per sphere, everything checked) carry the penalty of the per-pair
+    residual, carrying or not, and have finite gradients."""
     obstacles = scene.obstacles()
     carried = attach_object(
         scene.object_spheres(scene.pick_object), (np.array([0, 0, 0.06]), np.eye(3))
     )
+    held = check_everything(
+        sphere_model(scene.spheres, robot, carried), obstacles.without("juice_box")
+    )
+    free = check_everything(sphere_model(scene.spheres, robot), obstacles)
     for q in random_configurations(robot, 20, seed=15):
         q[:2] = 0.35, 0.0
-        full = collision_residual_one(robot, q, obstacles.without("juice_box"), 0.05, carried)
-        folded = collision_residual_per_sphere_one(
-            robot, q, obstacles.without("juice_box"), 0.05, carried
-        )
+        full = collision_residual_one(robot, held, q, 0.05)
+        folded = collision_rows(robot, held, q, 0.05)
         np.testing.assert_allclose(
             np.sum(np.square(folded)), np.sum(np.square(full)), rtol=1e-10, atol=1e-14
         )
-        g = jax.grad(
-            lambda x: jnp.sum(collision_residual_per_sphere_one(robot, x, obstacles, 0.05) ** 2)
-        )(q)
+        g = jax.grad(lambda x: jnp.sum(collision_rows(robot, free, x, 0.05) ** 2))(q)
         assert np.all(np.isfinite(np.asarray(g)))
+
+
+def _rows_from_reference(c, spheres, model, margin: float) -> np.ndarray:
+    """Per sphere of ``model``, sqrt of the summed squared hinges of its pairs, assembled from
+    the reference clearances ``c`` (by pair kind) and the partner table's pair owners."""
+    num_robot = spheres.radius.shape[0]
+    pair = {tuple(sorted(map(int, p))): float(d)
+            for p, d in zip(np.asarray(spheres.self_pairs), np.asarray(c.self_pairs), strict=True)}  # fmt: skip
+    object_robot = np.asarray(c.object_robot)
+    for k, s in np.ndindex(*object_robot.shape):
+        pair[s, num_robot + k] = float(object_robot[k, s])
+    scene_part = np.concatenate([np.asarray(c.robot_scene), np.asarray(c.object_scene)])
+    squares = np.sum(np.maximum(margin - scene_part, 0.0) ** 2, axis=1)
+    partner, valid = np.asarray(model.partner), np.asarray(model.partner_valid)
+    for s, k in zip(*np.nonzero(valid), strict=True):
+        squares[s] += max(margin - pair[tuple(sorted((int(s), int(partner[s, k]))))], 0.0) ** 2
+    return np.sqrt(squares)
+
+
+@pytest.mark.parametrize("carrying", [False, True])
+def test_reference_clearances_and_solver_rows_are_one_kernel(scene, robot, carrying):
+    """On random configurations near the table, the solver's rows (``collision_rows_at`` of a
+    problem that checks everything) equal sqrt(sum of squared hinges) of the reference per-pair
+    clearances (``clearances``), row by row, and its smallest clearance is theirs."""
+    margin = 0.05
+    obstacles = scene.obstacles().without(scene.pick_object)
+    carried = None
+    if carrying:
+        carried = attach_object(
+            scene.object_spheres(scene.pick_object), (np.array([0, 0, 0.06]), np.eye(3))
+        )
+    problem = build_problem(robot, scene.spheres, obstacles, scene.q_start, 1, [],
+                            interp_points=0, margin=margin, carried=carried,
+                            pick_waypoint=0 if carrying else None)  # fmt: skip
+    assert bool(problem.carrying[0]) == carrying
+    qs = random_configurations(robot, 40, seed=16)
+    qs[:, 0], qs[:, 1] = 0.35, 0.0
+    c = clearances(robot, scene.spheres, qs, obstacles, carried)
+    solver = jax.jit(
+        jax.vmap(
+            lambda q: (
+                collision_rows_at(robot, problem, q, 0),
+                min_clearance_at(robot, problem, q, 0),
+            )
+        )
+    )
+    rows, smallest = (np.asarray(x) for x in solver(jnp.asarray(qs)))
+    for i in range(len(qs)):
+        one = jax.tree_util.tree_map(lambda x, i=i: x[i], c)
+        want = _rows_from_reference(one, scene.spheres, problem.spheres, margin)
+        np.testing.assert_allclose(rows[i], want, rtol=1e-12, atol=1e-14)
+        assert smallest[i] == pytest.approx(float(one.minimum()), abs=1e-14)
+    active = int(np.sum(rows > 0))
+    assert active > 40  # many rows in contact: the comparison has something to compare
+    if carrying:  # and the carried pairs are there
+        assert np.all(
+            np.isfinite(np.asarray(c.object_robot)[..., ~np.asarray(scene.spheres.in_hand)])
+        )

@@ -19,8 +19,9 @@ import pytest
 from PIL import Image
 
 from jaxplan import experiments
+from jaxplan.config import PlanConfig
 from jaxplan.errors import ConfigurationError
-from jaxplan.planner import Plan, PlanConfig
+from jaxplan.pipeline import Plan
 from jaxplan.solver import Status
 
 META_KEYS = ("jaxplan_revision", "jax_version", "mujoco_version", "device", "command")
@@ -51,10 +52,11 @@ class FakePlanner:
         self.calls.append(
             {"task": task, "mode": mode, "num_seeds": num_seeds, "key": key, "config": config}
         )
-        text = f"{mode}|{num_seeds}|{key}|{config.num_waypoints}|{config.pick_waypoint}|"
-        text += f"{config.two_step_waypoints}|{config.interp_points}|{config.solver.inner}"
+        shape = config.problem
+        text = f"{mode}|{num_seeds}|{key}|{shape.num_waypoints}|{shape.pick_waypoint}|"
+        text += f"{shape.two_step_waypoints}|{shape.interp_points}|{config.solver.inner}"
         rng = np.random.default_rng([task, zlib.crc32(text.encode())])
-        T = config.num_waypoints if mode == "one-step" else 2 * config.two_step_waypoints
+        T = shape.num_waypoints if mode == "one-step" else 2 * shape.two_step_waypoints
         status = np.where(rng.random(num_seeds) < 0.6, Status.CONVERGED, Status.INFEASIBLE)
         converged = np.flatnonzero(status == Status.CONVERGED)
         best = int(converged[0]) if len(converged) and rng.random() < 0.75 else None
@@ -71,9 +73,9 @@ class FakePlanner:
             min_clearance=zeros,
             grasp=np.zeros(num_seeds, int),
             grasps=(),
-            verified={},
+            verifications=(None,) * num_seeds,
             best=best,
-            pick_waypoint=config.pick_waypoint,
+            pick_waypoint=shape.pick_waypoint,
             place_waypoint=T,
             planning_time_s=float(rng.uniform(0.5, 2.0)),
             execution_time_s=float(rng.uniform(15, 30))
@@ -187,7 +189,10 @@ def test_sweep_axes_set_the_planner_settings(tmp_path):
 
     planner = FakePlanner()
     sweep(tmp_path / "wp", planner, axis="waypoints", values=["6", 12], tasks=1, num_seeds=3)
-    assert [(c["config"].num_waypoints, c["config"].pick_waypoint) for c in planner.calls] == [
+    assert [
+        (c["config"].problem.num_waypoints, c["config"].problem.pick_waypoint)
+        for c in planner.calls
+    ] == [
         (6, 3),
         (12, 6),
     ]
@@ -195,12 +200,12 @@ def test_sweep_axes_set_the_planner_settings(tmp_path):
 
     planner = FakePlanner()
     sweep(tmp_path / "wp2", planner, axis="waypoints", values=[10], tasks=1, mode="two-step")
-    assert planner.calls[0]["config"].two_step_waypoints == 5
+    assert planner.calls[0]["config"].problem.two_step_waypoints == 5
     assert planner.calls[0]["mode"] == "two-step"
 
     planner = FakePlanner()
     sweep(tmp_path / "interp", planner, axis="interp", values=[0, 3], tasks=2)
-    assert [c["config"].interp_points for c in planner.calls] == [0, 0, 3, 3]
+    assert [c["config"].problem.interp_points for c in planner.calls] == [0, 0, 3, 3]
     assert len({c["task"] for c in planner.calls}) == 2  # two different randomised scenes
 
 

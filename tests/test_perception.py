@@ -10,6 +10,7 @@ from jaxplan import perception as P
 from jaxplan import sensing as S
 from jaxplan.collision import point_obstacle_distance
 from jaxplan.errors import ConfigurationError
+from jaxplan.grasps import CLEARANCE, default_hand
 from jaxplan.scenarios import random_scene
 
 ACCURACY_SEEDS = (3, 17, 42)
@@ -283,16 +284,19 @@ def test_default_scene_model_for_planning(scene, default_perception):
 
 
 def test_perceived_task_for_the_planner(scene, default_perception):
-    task = P.perceived_task(default_perception)
+    task = P.task_from_perception(default_perception, scene)
     obj = default_perception.pick
     assert task.pick_object == scene.pick_object
     assert {task.pick_support, task.place_support} <= set(task.obstacles.names)
     assert task.grasps
-    for grasp in task.grasps:  # palm 3 cm from the centre towards the robot, along an axis
-        offset = obj.center - grasp.pick_pos
-        assert np.linalg.norm(offset) == pytest.approx(0.03, abs=1e-9)
-        assert max(abs(offset @ obj.rot[:, k]) for k in range(2)) == pytest.approx(0.03)
-        assert grasp.pick_pos[:2] @ [1.0, 0.0] < obj.center[0]
+    hand = default_hand()
+    for grasp in task.grasps:  # the perceived box's centre between the pads, the palm off it
+        offset = grasp.pick_rot.T @ (obj.center - grasp.pick_pos)  # in the palm frame
+        assert hand.pad_depth[0] <= offset[2] <= hand.pad_depth[1]
+        assert abs(offset[1]) < 1e-9  # midway between the pads
+        assert grasp.standoff >= CLEARANCE - 1e-9
+        if grasp.kind == "side":  # approached from the robot's side
+            assert grasp.pick_pos[0] < obj.center[0]
     # the carried spheres cover the perceived box's corners
     corners = np.array(np.meshgrid(*[[-1, 1]] * 3)).reshape(3, -1).T * task.object_half
     centres, radii = np.asarray(task.object_spheres.center), np.asarray(task.object_spheres.radius)
@@ -352,4 +356,4 @@ def test_no_table_and_no_rack_are_clear_errors(scene):
     table_only = P.perceive(scene, 0, views=S.TABLE_VIEWS)
     assert table_only.racks == () and table_only.place_pos is None
     with pytest.raises(P.PerceptionError, match="no shelf rack"):
-        P.perceived_task(table_only)
+        P.task_from_perception(table_only, scene)

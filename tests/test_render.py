@@ -1,6 +1,5 @@
 """Renders: a plan.json replayed to a GIF and a PNG strip offscreen (EGL), the planned palm path
-drawn in; the replay follows the timed waypoints and carries the object from the pick; recorded
-simulation states are preferred; bad input and a missing OpenGL context give clear errors.
+drawn in; the replay follows the timed waypoints and carries the object from the pick; bad input and a missing OpenGL context give clear errors.
 
 The plan is built by straight-line interpolation from the start configuration (the renderer
 replays what it is given and does not judge it), so no planning is needed.
@@ -121,25 +120,6 @@ def test_replay_follows_the_timed_waypoints_and_carries_the_object(scene):
     assert np.linalg.norm(pos[-1] - pos[0]) > 0.1  # it was carried
     np.testing.assert_allclose(replay.palm_path[-1], palm_p[-1], atol=1e-9)
     assert replay.palm_waypoints.shape == (len(w), 3)
-
-
-def test_recorded_simulation_states_are_preferred(tmp_path, scene, gl):
-    record = make_record(scene)
-    qpos = np.tile(scene.qpos_start, (3, 1))
-    qpos[:, scene.model.jnt_qposadr[scene.model.joint("base_x").id]] = [0.0, 0.1, 0.2]
-    record["simulation"] = {"qpos": qpos.tolist(), "rate_hz": 2.0}
-    replay = render.replay_plan(record, scene)
-    assert replay.source == "simulation"
-    np.testing.assert_array_equal(replay.qpos, qpos)
-    np.testing.assert_allclose(replay.t, [0.0, 0.5, 1.0])
-    result = render.render_plan(
-        write(tmp_path, record), tmp_path / "sim.gif", fps=2.0, width=32, height=24,
-        strip_png=False, shadows=False,
-    )  # fmt: skip
-    assert result.source == "simulation" and result.frames == 3 and result.strip is None
-    record["simulation"] = {"qpos": qpos[:, :5].tolist()}
-    with pytest.raises(ConfigurationError, match=r"simulation\.qpos must have shape"):
-        render.replay_plan(record, scene)
 
 
 def test_bad_render_input_gives_clear_errors(tmp_path, scene, monkeypatch):

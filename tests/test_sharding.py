@@ -40,8 +40,8 @@ SCRIPT = textwrap.dedent(
     for k in range(6):  # 6 seeds over 4 devices: padded to 8
         goal = q0 + rng.normal(0, 0.2, 8)
         pos, rot = jaxplan.frame_pose(robot, goal, "hand_palm_link")
-        problems.append(build_problem(robot, far, q0, 3, [(3, np.asarray(pos), np.asarray(rot))],
-                                      interp_points=1))
+        problems.append(build_problem(robot, scene.spheres, far, q0, 3,
+                                      [(3, np.asarray(pos), np.asarray(rot))], interp_points=1))
         seeds.append(np.linspace(q0, goal, 4)[1:] + rng.normal(0, 0.02, (3, 8)))
     batch = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *problems)
     seeds = jnp.asarray(np.stack(seeds))

@@ -2,7 +2,9 @@
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 from conftest import random_configurations
@@ -10,11 +12,14 @@ from conftest import random_configurations
 import jaxplan
 from jaxplan import collision
 from jaxplan.problem import (
+    TILT_SLACK_DEG,
     build_problem,
     check_configurations,
     collision_rows_and_jacobian_at,
     collision_rows_at,
     min_clearance_at,
+    tilt_excess,
+    tilt_row,
 )
 from jaxplan.solver import (
     SolverConfig,
@@ -22,7 +27,7 @@ from jaxplan.solver import (
     block_tridiagonal_solve,
     constrained_step,
     solve,
-    solve_batch,
+    solve_seeds,
 )
 
 CONFIG = SolverConfig(
@@ -37,6 +42,13 @@ CONFIG = SolverConfig(
 def _far_obstacle():
     return collision.obstacles_from_entries(
         [collision.rounded_box(np.zeros(3), 0.1, [20.0, 20.0, 0.5], np.eye(3), "far", "far")]
+    )
+
+
+def _problem(scene, obstacles, T, pose_targets, **options):
+    """A problem of the scene's robot and spheres from its start configuration."""
+    return build_problem(
+        scene.robot, scene.spheres, obstacles, scene.q_start, T, pose_targets, **options
     )
 
 
@@ -72,9 +84,7 @@ def test_equality_constrained_optimum(scene, robot):
     q0 = scene.q_start
     goal = q0 + np.array([0.2, -0.1, 0.3, 0.1, -0.4, 0.3, 0.2, -0.2])
     pos, rot = _palm_target(robot, goal)
-    problem = build_problem(
-        robot, _far_obstacle(), q0, T, [(T, pos, rot)], interp_points=1, margin=0.003
-    )
+    problem = _problem(scene, _far_obstacle(), T, [(T, pos, rot)], interp_points=1, margin=0.003)
     seed = np.linspace(q0, goal, T + 1)[1:] + 0.05
     result = solve(robot, problem, jnp.asarray(seed), CONFIG)
     assert int(result.status) == Status.CONVERGED
@@ -92,7 +102,7 @@ def test_inactive_and_active_collision_constraint(scene, robot):
     """An obstacle far from the straight path changes nothing; one placed on it is avoided."""
     T, q0 = 3, scene.q_start
     goal = q0 + np.array([0.6, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    free = build_problem(robot, _far_obstacle(), q0, T, [], interp_points=2, margin=0.003)
+    free = _problem(scene, _far_obstacle(), T, [], interp_points=2, margin=0.003)
     seed = jnp.asarray(np.linspace(q0, goal, T + 1)[1:])
     free_result = solve(robot, free, seed, CONFIG)
     np.testing.assert_allclose(
@@ -108,7 +118,7 @@ def test_inactive_and_active_collision_constraint(scene, robot):
             )
         ]
     )
-    blocked = build_problem(robot, post, q0, T, [(T, *palm_goal)], interp_points=2, margin=0.003)
+    blocked = _problem(scene, post, T, [(T, *palm_goal)], interp_points=2, margin=0.003)
     result = solve(robot, blocked, seed, CONFIG)
     assert int(result.status) == Status.CONVERGED
     configs = check_configurations(blocked, result.waypoints)
@@ -120,36 +130,40 @@ def test_inactive_and_active_collision_constraint(scene, robot):
 def test_vmap_equals_loop_and_no_recompilation(scene, robot):
     T, q0 = 3, scene.q_start
     goal = q0 + np.array([0.3, 0.1, 0.2, 0.05, -0.3, 0.2, 0.1, 0.0])
-    problem = build_problem(
-        robot, _far_obstacle(), q0, T, [(T, *_palm_target(robot, goal))], interp_points=1
+    problem = _problem(
+        scene, _far_obstacle(), T, [(T, *_palm_target(robot, goal))], interp_points=1
     )
     rng = np.random.default_rng(1)
     seeds = np.linspace(q0, goal, T + 1)[1:][None] + rng.normal(0, 0.05, (3, T, 8))
-    batch = solve_batch(robot, problem, jnp.asarray(seeds), CONFIG)
+
+    def copies(p):  # one problem per seed, as the planner stacks them
+        return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (3, *jnp.shape(x))), p)
+
+    batch = solve_seeds(robot, copies(problem), jnp.asarray(seeds), CONFIG)
     for k in range(3):
         one = solve(robot, problem, jnp.asarray(seeds[k]), CONFIG)
         np.testing.assert_allclose(
             np.asarray(batch.waypoints[k]), np.asarray(one.waypoints), atol=1e-6
         )
-    before = solve_batch._cache_size()
+    before = solve_seeds._cache_size()
     changed = SolverConfig(
         outer_iterations=12, inner_iterations=30, pose_penalty=500.0, damping=1e-2
     )
-    solve_batch(robot, problem, jnp.asarray(seeds + 0.01), changed)
-    solve_batch(
+    solve_seeds(robot, copies(problem), jnp.asarray(seeds + 0.01), changed)
+    solve_seeds(
         robot,
-        dataclasses.replace(problem, margin=problem.margin + 0.02),
+        copies(dataclasses.replace(problem, margin=problem.margin + 0.02)),
         jnp.asarray(seeds),
         CONFIG,
     )
-    assert solve_batch._cache_size() == before
+    assert solve_seeds._cache_size() == before
 
 
 def test_unreachable_pose_is_not_a_success(scene, robot):
     T, q0 = 2, scene.q_start
     rot = np.eye(3)
-    problem = build_problem(
-        robot, _far_obstacle(), q0, T, [(T, np.array([0.3, 0.0, 2.5]), rot)], interp_points=0
+    problem = _problem(
+        scene, _far_obstacle(), T, [(T, np.array([0.3, 0.0, 2.5]), rot)], interp_points=0
     )
     result = solve(robot, problem, jnp.asarray(np.tile(q0, (T, 1))), CONFIG)
     assert int(result.status) != Status.CONVERGED
@@ -159,14 +173,14 @@ def test_unreachable_pose_is_not_a_success(scene, robot):
 @pytest.mark.parametrize("bad", [0, -2])
 def test_bad_waypoint_count(scene, robot, bad):
     with pytest.raises(jaxplan.ConfigurationError, match="num_waypoints"):
-        build_problem(robot, _far_obstacle(), scene.q_start, bad, [])
+        _problem(scene, _far_obstacle(), bad, [])
 
 
 def test_lbfgs_inner_solver_runs(scene, robot):
     T, q0 = 3, scene.q_start
     goal = q0 + np.array([0.2, 0.0, 0.1, 0.05, -0.2, 0.1, 0.1, 0.0])
-    problem = build_problem(
-        robot, _far_obstacle(), q0, T, [(T, *_palm_target(robot, goal))], interp_points=0
+    problem = _problem(
+        scene, _far_obstacle(), T, [(T, *_palm_target(robot, goal))], interp_points=0
     )
     config = SolverConfig(
         outer_iterations=8, inner_iterations=30, inner="lbfgs", pose_penalty=1000.0
@@ -232,10 +246,21 @@ def _check_collision_jacobian(robot, full, q, c, budgets) -> None:
 
 
 def _one_step_problem(scene):
-    from jaxplan.planner import PlanConfig, _problems, resolve_task
+    """The planner's one-step problem of the default scene's first grasp (``ProblemConfig``'s
+    shape, the task's obstacles, supports and carried object), built as the planner builds it."""
+    from jaxplan.config import ProblemConfig
+    from jaxplan.planner import pose_targets
+    from jaxplan.task import resolve_task
 
-    task = resolve_task(scene)
-    return _problems(task, task.grasps[0], PlanConfig(), scene.q_start, "one-step")["one-step"]
+    task, shape = resolve_task(scene), ProblemConfig()
+    grasp = task.grasps[0]
+    T, p = shape.num_waypoints, shape.pick_waypoint
+    return _problem(
+        scene, task.obstacles, T, pose_targets(grasp, p, T, shape.pre_poses),
+        interp_points=shape.interp_points, margin=shape.margin, contacts=task.contacts,
+        pick_waypoint=p, place_waypoint=T,
+        carried=collision.attach_object(task.object_spheres, grasp.palm_T_object),
+    )  # fmt: skip
 
 
 def test_collision_jacobian_matches_central_differences(scene, robot):
@@ -246,7 +271,7 @@ def test_collision_jacobian_matches_central_differences(scene, robot):
     rng = np.random.default_rng(3)
     # configurations that put the arm into the table and the hand near the objects
     q = scene.q_start + np.array([0.35, 0.0, 0.0, 0.05, -1.2, 0.0, 0.3, 0.0])
-    everything = (full.sphere_radius.shape[0], full.partner.size)
+    everything = (full.spheres.radius.shape[0], full.spheres.partner.size)
     for k in range(6):
         qk = jnp.asarray(q + rng.normal(0, 0.05, 8))
         c = 4 + k  # waypoint and carried check points alike
@@ -261,23 +286,23 @@ def test_collision_jacobian_of_sphere_pairs_matches_central_differences(scene, r
     often fold the arm onto the body): every row and pair linearised, and the default budgets
     where the rows' active pairs fit them (where they do not, the rows are unchanged and the
     Jacobian finite)."""
-    from jaxplan.problem import _sphere_centres
-
     full = _one_step_problem(scene)
     carried_check = int(np.flatnonzero(np.asarray(full.carrying))[0])
     checks = (0, carried_check)  # a waypoint before the pick, a point while carrying
-    partner, radius = np.asarray(full.partner), np.asarray(full.sphere_radius)
+    partner, radius = np.asarray(full.spheres.partner), np.asarray(full.spheres.radius)
     everything = (radius.shape[0], partner.size)
     tested = over_budget = 0
     for q in random_configurations(robot, 60, seed=1):
         q = np.concatenate([scene.q_start[:3], q[3:]])
-        centres = np.asarray(_sphere_centres(robot, full, jnp.asarray(q)))
+        centres = np.asarray(
+            collision.sphere_centres(full.spheres, *jaxplan.forward_kinematics(robot, q))
+        )
         gap = np.linalg.norm(centres[:, None] - centres[partner], axis=-1)
         gap = gap - radius[:, None] - radius[partner]
         for c in checks:
             carrying = bool(full.carrying[c])
-            valid = np.asarray(full.partner_valid) & (
-                ~np.asarray(full.partner_needs_carry) | carrying
+            valid = np.asarray(full.spheres.partner_valid) & (
+                ~np.asarray(full.spheres.partner_needs_carry) | carrying
             )
             active = int(((gap < float(full.margin)) & valid).sum())
             if active == 0:
@@ -296,3 +321,71 @@ def test_collision_jacobian_of_sphere_pairs_matches_central_differences(scene, r
         if tested >= 6 and over_budget:
             break
     assert tested >= 6 and over_budget
+
+
+def _carrying_problem(scene, T, pose_targets, up, limit=15.0, **options):
+    """A problem whose every check point carries a small box, its start-vertical axis ``up``
+    in the palm frame (as a grasp whose palm rotation at the pick is R gives ``R^T e_z``)."""
+    carried = collision.SphereSet(center=jnp.zeros((1, 3)), radius=jnp.full((1,), 0.01))
+    return _problem(scene, _far_obstacle(), T, pose_targets, interp_points=1, carried=carried,
+                    pick_waypoint=0, carried_up=up, tilt_limit_deg=limit, **options)  # fmt: skip
+
+
+def test_tilt_row_measures_the_carried_objects_tilt_against_mujoco(scene, robot):
+    """The tilt row is zero within the bound and grows with the tilt beyond it; the tilt it
+    measures is MuJoCo's angle between the object's start-vertical axis and the world's +z."""
+    q0 = scene.q_start
+    _, r0 = _palm_target(robot, q0)
+    up = r0.T @ np.array([0.0, 0.0, 1.0])  # upright at the start configuration
+    problem = _carrying_problem(scene, 1, [], up)
+    data = mujoco.MjData(scene.model)
+    palm = scene.model.body("hand_palm_link").id
+    adr = robot.qpos_addresses(scene.model)
+    for roll in (0.0, 0.1, 0.3, 0.6):
+        q = q0.copy()
+        q[7] += roll  # wrist roll: turns the palm about its approach axis
+        q[6] += roll  # wrist flex: tilts it
+        data.qpos[:] = scene.qpos_start
+        data.qpos[adr] = np.asarray(jaxplan.joint_values(robot, jnp.asarray(q)))
+        mujoco.mj_kinematics(scene.model, data)
+        tilt = np.degrees(np.arccos((data.xmat[palm].reshape(3, 3) @ up)[2]))
+        excess = float(tilt_excess(robot, problem, jnp.asarray(q), 0))
+        expected = max(np.cos(np.radians(15.0)) - np.cos(np.radians(tilt)), 0.0)
+        assert excess == pytest.approx(expected, abs=1e-9), (roll, tilt)
+        row = float(tilt_row(robot, problem, jnp.asarray(q), 0)[0])
+        assert (row > 0) == (tilt > 15.0 - TILT_SLACK_DEG)
+    free = build_problem(robot, scene.spheres, _far_obstacle(), q0, 1, [], interp_points=0)
+    assert float(tilt_excess(robot, free, jnp.asarray(q0 + 1.0), 0)) == 0.0  # nothing carried
+
+
+def test_tilt_row_jacobian_matches_central_differences(scene, robot):
+    q0 = scene.q_start.copy()
+    q0[6] += 0.5
+    _, r0 = _palm_target(robot, scene.q_start)
+    problem = _carrying_problem(scene, 1, [], r0.T @ np.array([0.0, 0.0, 1.0]))
+    q = jnp.asarray(q0)
+    _, jac = collision_rows_and_jacobian_at(robot, problem, q, 0)
+    step = 1e-6
+    fd = [
+        (tilt_row(robot, problem, q + step * e, 0) - tilt_row(robot, problem, q - step * e, 0))
+        / (2 * step)
+        for e in np.eye(8)
+    ]
+    np.testing.assert_allclose(np.asarray(jac[-1]), np.concatenate(fd), atol=1e-7)
+    assert np.abs(np.asarray(jac[-1])).max() > 1e-3  # the row is active there
+
+
+def test_a_plan_that_would_tilt_the_carried_object_is_not_converged(scene, robot):
+    """A place pose that turns the carried object 40 deg over: the tilt bound cannot hold, so
+    the solver does not call the plan converged; with the bound at 60 deg the same plan does."""
+    q0 = scene.q_start
+    _, r0 = _palm_target(robot, q0)
+    up = r0.T @ np.array([0.0, 0.0, 1.0])
+    q_goal = q0.copy()
+    q_goal[6] -= np.radians(40.0)
+    target = [(2, *_palm_target(robot, q_goal))]
+    seeds = jnp.asarray(np.linspace(q0, q_goal, 3)[1:])
+    tight = solve(robot, _carrying_problem(scene, 2, target, up, 15.0), seeds, CONFIG)
+    loose = solve(robot, _carrying_problem(scene, 2, target, up, 60.0), seeds, CONFIG)
+    assert int(tight.status) != int(Status.CONVERGED)
+    assert int(loose.status) == int(Status.CONVERGED)

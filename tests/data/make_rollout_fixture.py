@@ -2,7 +2,7 @@
 
 Two parts, both computed, nothing typed by hand:
 
-- ``plans``: for each mode (one-step, two-step), ``jaxplan.planner.plan`` on the default scene
+- ``plans``: for each mode (one-step, two-step), ``jaxplan.plan`` on the default scene
   (8 seeds, key 0): the best seed's waypoints (start included), the pick and place waypoint
   indices, its grasp, and every converged seed's waypoints and grasps.
 - ``approach``: the same converged seeds with a straight final approach. In simulation the
@@ -106,7 +106,7 @@ def main() -> None:
         payload = json.loads(args.out.read_text())
         payload["meta"] = run_metadata()
     else:
-        from jaxplan.planner import plan
+        from jaxplan import plan
         from jaxplan.solver import Status
 
         payload = {"meta": run_metadata(), "num_seeds": args.seeds, "plans": {}}

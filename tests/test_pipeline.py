@@ -1,4 +1,5 @@
-"""Planning on the default scene, batched tasks, recompilation, and honest failures.
+"""``jaxplan.pipeline``: planning on the default scene, batched tasks, recompilation, the
+two-step pipeline, simulated selection and honest failures.
 
 Successes are checked by MuJoCo on the real geometry (``verify_trajectory``), independently of
 the sphere model the solver used.
@@ -12,22 +13,27 @@ import numpy as np
 import pytest
 
 import jaxplan
-from jaxplan import planner
-from jaxplan.planner import plan, plan_many, resolve_task, verify_trajectory
+from jaxplan import pipeline, plan_file, planner
+from jaxplan.choices import MODES
+from jaxplan.config import PlanConfig
+from jaxplan.pipeline import plan, plan_many
 from jaxplan.scenarios import random_scene
+from jaxplan.solver import Status
+from jaxplan.task import resolve_task
+from jaxplan.verify import verify_trajectory
 
 SEEDS = 8
 
 
 @pytest.fixture(scope="module")
 def plans(scene):
-    return {mode: plan(scene, mode=mode, num_seeds=SEEDS, key=0) for mode in planner.MODES}
+    return {mode: plan(scene, mode=mode, num_seeds=SEEDS, key=0) for mode in MODES}
 
 
-@pytest.mark.parametrize("mode", planner.MODES)
+@pytest.mark.parametrize("mode", MODES)
 def test_both_modes_succeed_on_the_default_scene(plans, mode, scene):
     planned = plans[mode]
-    assert planned.success, {s: r["problems"] for s, r in planned.verified.items()}
+    assert planned.success, [v.problems for v in planned.verifications if v is not None]
     T = 10
     assert planned.waypoints.shape == (SEEDS, T + 1, 8)
     # one-step: pick at 5 of 10; two-step: 5 + 5 waypoints, the pick plan ending at 5
@@ -44,10 +50,10 @@ def test_both_modes_succeed_on_the_default_scene(plans, mode, scene):
         planned.grasps[planned.grasp[best]],
         resolution=0.0025,
     )
-    assert report["ok"], report["problems"]
-    assert max(report["pose_errors"]["pick"]) < 1e-2
-    assert report["pose_errors"]["pick"][0] <= 1e-3
-    assert report["pose_errors"]["place"][0] <= 1e-3
+    assert report.ok, report.problems
+    assert max(report.pose_errors["pick"]) < 1e-2
+    assert report.pose_errors["pick"][0] <= 1e-3
+    assert report.pose_errors["place"][0] <= 1e-3
     lower, upper = np.asarray(scene.robot.q_lower), np.asarray(scene.robot.q_upper)
     assert np.all(planned.waypoints[best] >= lower - 1e-9)
     assert np.all(planned.waypoints[best] <= upper + 1e-9)
@@ -64,51 +70,50 @@ def test_two_step_executes_the_cheapest_verified_pick_plan_then_plans_the_place(
     report = verify_trajectory(
         resolve_task(scene), pick_part[0], planned.pick_waypoint, None, grasp
     )
-    assert report["ok"], report["problems"]
-    assert set(report["pose_errors"]) == {"pick"}
+    assert report.ok, report.problems
+    assert set(report.pose_errors) == {"pick"}
     # the place plans differ (their own seeds) and start at the pick
     assert not np.allclose(planned.waypoints[0, -3:-1], planned.waypoints[1, -3:-1])
 
 
 def test_two_step_chooses_the_cheapest_pick_plan_that_verifies(scene):
-    """``_choose_pick_plan`` against MuJoCo: its pick plan converged and verifies on its own,
-    and every cheaper converged pick plan fails verification."""
-    config = planner.PlanConfig()
-    p = planner._prepare(scene, "two-step", SEEDS, 0, config, None, None)
-    batch = planner._select([pr["pick"] for pr in p.problems], p.grasp_of_seed)
-    first = planner._solve_stacked(scene.robot, [batch], [p.seeds], config.solver, None)[0]
-    T2 = config.two_step_waypoints
-    chosen, ok = planner._choose_pick_plan(p, first, T2)
-    status, cost = np.asarray(first.status), np.asarray(first.cost)
-    task, q0 = resolve_task(scene), scene.q_start[None]
+    """The two-step pick-plan choice against MuJoCo: its pick plan converged and verifies on
+    its own, and every cheaper converged pick plan fails verification."""
+    config = PlanConfig()
+    p = planner.prepare(scene, "two-step", SEEDS, 0, config)
+    first = planner.pick_candidates([p])[0]
+    T2 = config.problem.two_step_waypoints
+    chosen, ok = pipeline.choose_pick_plan(p, first)
+    status, cost = np.asarray(first.result.status), np.asarray(first.result.cost)
+    task = resolve_task(scene)
 
     def verifies(s):
-        w = np.concatenate([q0, np.asarray(first.waypoints[s])])
-        return verify_trajectory(task, w, T2, None, p.task.grasps[p.grasp_of_seed[s]])["ok"]
+        grasp = p.task.grasps[p.grasp_of_seed[s]]
+        return verify_trajectory(task, first.waypoints[s], T2, None, grasp).ok
 
-    assert ok and status[chosen] == planner.Status.CONVERGED and verifies(chosen)
-    cheaper = [s for s in range(SEEDS) if status[s] == planner.Status.CONVERGED
+    assert ok and status[chosen] == Status.CONVERGED and verifies(chosen)
+    cheaper = [s for s in range(SEEDS) if status[s] == Status.CONVERGED
                and cost[s] < cost[chosen]]  # fmt: skip
     assert not any(verifies(s) for s in cheaper)
 
 
 def test_two_step_without_a_verified_pick_plan_fails_honestly(scene, monkeypatch):
     """No pick plan verified: nothing is verified or simulated, and the plan is no success."""
-    monkeypatch.setattr(planner, "_choose_pick_plan", lambda p, first, T2: (0, False))
+    monkeypatch.setattr(pipeline, "choose_pick_plan", lambda p, first: (0, False))
     result = plan(scene, mode="two-step", num_seeds=SEEDS, key=0)
-    assert not result.success and not result.verified and not result.simulated
+    assert not result.success and not result.verified_seeds and not result.simulated_seeds
 
 
 def test_select_equals_stacking_one_problem_per_seed(scene):
-    """``_select`` (stack the grasps' problems once, then gather) builds the same batch as
-    stacking one copy per seed."""
+    """``select_problems`` (stack the grasps' problems once, then gather) builds the same batch
+    as stacking one copy per seed."""
     task = resolve_task(scene)
-    config = planner.PlanConfig()
-    problems = [planner._problems(task, g, config, scene.q_start, "one-step")["one-step"]
+    config = PlanConfig()
+    problems = [planner.trajectory_problems(task, g, config, scene.q_start, "one-step")["one-step"]
                 for g in task.grasps[:2]]  # fmt: skip
     index = np.array([1, 0, 1, 1])
-    gathered = planner._select(problems, index)
-    stacked = planner._stack([problems[i] for i in index])
+    gathered = planner.select_problems(problems, index)
+    stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *[problems[i] for i in index])
     assert jax.tree_util.tree_structure(gathered) == jax.tree_util.tree_structure(stacked)
     leaves = zip(
         jax.tree_util.tree_leaves(gathered), jax.tree_util.tree_leaves(stacked), strict=True
@@ -121,7 +126,7 @@ def test_batched_tasks_equal_single_plans_and_do_not_recompile(scene):
     """Two randomised tasks in one compiled call give the same seeds' results as planning them
     one by one, and planning another task with the same structure compiles nothing new."""
     scenes = [random_scene(1, scene), random_scene(2, scene)]
-    config = planner.PlanConfig(verify_candidates=2)
+    config = PlanConfig().replace(verify_candidates=2)
     together = plan_many(scenes, num_seeds=2, key=3, config=config)
     alone = [plan(s, num_seeds=2, key=3, config=config) for s in scenes]
     for a, b in zip(together, alone, strict=True):
@@ -151,7 +156,7 @@ def test_unreachable_object_is_reported_not_faked(scene):
     high = _raised_table_scene(scene, 2.3)
     result = plan(high, num_seeds=2)
     assert not result.success and result.best is None
-    assert all(not r["ok"] for r in result.verified.values())
+    assert all(not v.ok for v in result.verifications if v is not None)
 
 
 def test_place_target_inside_an_obstacle_is_an_error(scene):
@@ -185,7 +190,7 @@ def test_malformed_scene_file_is_an_error(tmp_path):
     [
         ({"mode": "three-step"}, "one-step, two-step"),
         ({"num_seeds": 0}, "num_seeds must be a positive integer"),
-        ({"config": planner.PlanConfig(pick_waypoint=10)}, "pick_waypoint must be in 1..9"),
+        ({"config": PlanConfig().replace(pick_waypoint=10)}, "pick_waypoint must be in 1..9"),
     ],
 )
 def test_bad_arguments_name_the_choices(scene, kwargs, match):
@@ -201,8 +206,8 @@ def test_mujoco_sees_a_collision_the_verifier_must_reject(scene):
     through = q0 + np.array([0.9, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0])
     waypoints = np.linspace(q0, through, 11)
     report = verify_trajectory(task, waypoints, 5, 10, grasp)
-    assert not report["ok"]
-    assert any("contact" in p for p in report["problems"])
+    assert not report.ok
+    assert any("contact" in p for p in report.problems)
 
 
 def test_planning_on_the_perceived_scene_succeeds_on_the_real_one(scene, tmp_path):
@@ -212,13 +217,14 @@ def test_planning_on_the_perceived_scene_succeeds_on_the_real_one(scene, tmp_pat
     import json
 
     from jaxplan import cli
-    from jaxplan.planner import perceived_task
+    from jaxplan.perception import perceived_task
 
     task = perceived_task(scene, seed=0)  # what the command plans on (its --seed is 0)
     assert task.truth is not None and task.pick_support != task.truth.pick_support
     assert cli.main(["plan", "--perceive", "--seeds", str(SEEDS), "--out", str(tmp_path)]) == 0
     record = json.loads((tmp_path / "plan.json").read_text())
     assert record["perceived"] and record["status"] == "success"
+    plan_file.validate(record)
     # the pick pose aimed at is the perceived one: within a centimetre of the true grasp
     true_picks = [g.pick_pos for g in task.truth.grasps]
     perceived_pick = np.array(record["pick_pose"]["position"])
@@ -237,17 +243,58 @@ def test_planning_on_the_perceived_scene_succeeds_on_the_real_one(scene, tmp_pat
 def test_simulated_selection_returns_only_an_executable_seed(scene):
     """With simulation on, the verified seeds are executed in MuJoCo and the returned seed is
     the fastest executable one; when none is executable the plan is not a success."""
-    result = plan(scene, num_seeds=SEEDS, key=0, config=planner.PlanConfig(simulate=True))
-    assert result.simulated
-    assert all(result.verified[s]["ok"] for s in result.simulated)
-    verdicts = result.simulated.values()
-    assert all(v["execution_time_s"] > 0 for v in verdicts)
+    result = plan(scene, num_seeds=SEEDS, key=0, config=PlanConfig().replace(simulate=True))
+    assert result.simulated_seeds
+    assert all(result.verifications[s].ok for s in result.simulated_seeds)
+    verdicts = [result.verdicts[s] for s in result.simulated_seeds]
+    assert all(v.execution_time_s > 0 for v in verdicts)
     if result.best is None:
-        assert not any(v["executable"] for v in verdicts)
+        assert not any(v.executable for v in verdicts)
     else:
-        chosen = result.simulated[result.best]
-        assert chosen["executable"]
-        assert all(
-            v["execution_time_s"] >= chosen["execution_time_s"] for v in verdicts if v["executable"]
-        )
-        assert result.execution_time_s == chosen["execution_time_s"]
+        chosen = result.verdicts[result.best]
+        assert chosen.executable
+        assert all(v.execution_time_s >= chosen.execution_time_s for v in verdicts if v.executable)
+        assert result.execution_time_s == chosen.execution_time_s
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_written_plan_files_validate_and_explain_themselves(plans, mode, scene, tmp_path):
+    """Every plan file the planner writes validates against the committed schema, carries its
+    units and frames, its scene relative to itself, every seed's outcome, the trajectory once,
+    and exports to a ROS JointTrajectory with the gripper as a joint."""
+    planned = plans[mode]
+    out = tmp_path / mode
+    record = plan_file.plan_record(planned, scene, out)
+    plan_file.validate(record)
+    path = plan_file.write_plan(out / "plan.json", record)
+    back = plan_file.read_plan(path)
+    assert back["schema_version"] == plan_file.SCHEMA_VERSION
+    assert back["scene"] == str(scene.path.resolve())
+    assert not back["scene"].startswith("/") or not record["scene"].startswith("/")
+    assert {"length", "angle", "time", "cost", "path_length"} <= set(back["units"])
+    assert "hand_palm_link" in back["frames"]["poses"]
+    assert len(back["seeds"]) == len(planned.status)
+    assert back["seeds"][planned.best]["verification"]["ok"]
+    assert "ros_joint_trajectory" not in back and "ros_joint_trajectory" not in back["trajectory"]
+    assert "grasp" in back["grasp"]["label"] or "approach" in back["grasp"]["label"]
+    ros = plan_file.ros_joint_trajectory(back)
+    assert ros["joint_names"] == [*planned.joint_names, "hand_motor_joint"]
+    gripper = {p["positions"][-1] for p in ros["points"]}
+    assert {1.24, -0.798} <= gripper  # opens, closes on the object, opens at the place
+
+
+def test_another_pick_object_plans_without_recompiling():
+    """Tasks whose pick object differs (other sphere fits, other grasp counts) share the
+    compiled programs: the grasps are a fixed number and the carried spheres padded."""
+    from jaxplan.scenarios import varied_scene
+
+    can, bottle = varied_scene(0), varied_scene(3)  # a soup can; a mustard bottle
+    tasks = [jaxplan.resolve_task(s) for s in (can, bottle)]
+    assert (can.pick_object, bottle.pick_object) == ("soup_can", "mustard_bottle")
+    assert len(tasks[0].grasps) != len(tasks[1].grasps)
+    assert tasks[0].object_spheres.radius.shape != tasks[1].object_spheres.radius.shape
+    config = PlanConfig().replace(simulate=False, verify_candidates=1)
+    plan(can, num_seeds=SEEDS, key=1, config=config)
+    before = jaxplan.solve_seeds._cache_size()
+    plan(bottle, num_seeds=SEEDS, key=1, config=config)
+    assert jaxplan.solve_seeds._cache_size() == before

@@ -1,0 +1,229 @@
+"""Planner settings, composed by concern: the problem's shape, seeding, the solver, verification
+and execution, each a small frozen dataclass that ``plan()`` takes inside one ``PlanConfig``.
+
+``PlanConfig().replace(interp_points=3, grasp_speed=0.02)`` changes settings by their flat names
+(each name belongs to one layer); ``PlanConfig.to_record()`` is the flat record that result files
+store and that keys the trials of resumable experiments; ``PlanConfig.from_record`` reads it back
+(also the records of runs made before the layers existed: their names are the same).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from .errors import ConfigurationError
+from .results import jsonable
+from .solver import SolverConfig
+
+# --------------------------------------------------------------------------- execution defaults
+
+GRASP_SPEED = 0.005
+"""Default one-step bound on the palm speed at the pick [m/s]. The gripper needs up to
+``CLOSE_TIME_S`` to close and grip, and the timing bounds the speed at the pick waypoint only,
+so the palm keeps accelerating while the pads close: on the default scene 0.005 m/s holds the
+object and an unbounded grasp pushes it (``tests/test_rollout.py::test_grasp_too_fast_to_hold_fails_and_is_not_selected``)."""
+CLOSE_TIME_S = 0.5
+"""Time the gripper needs to close on an object from open and build up its grip [s] (the
+two-step dwell at the pick): on the default scene's pick both pads touch the object and the
+gripper motor has stopped (the grip is built) within it, in MuJoCo
+(``tests/test_rollout.py::test_gripper_closes_and_grips_within_the_two_step_dwell``)."""
+OPEN_TIME_S = 0.4
+"""Time the gripper needs to open off a held object [s]: the robot holds still at the place."""
+SETTLE_TIME_S = 0.6
+"""Extra simulated time after the place is complete, to check that the object is at rest [s]."""
+
+# --------------------------------------------------------------------------- solver defaults
+
+TRAJECTORY_SOLVER = SolverConfig(
+    outer_iterations=6,
+    inner_iterations=15,
+    pose_penalty=1000.0,
+    collision_penalty=1e4,
+    penalty_growth=3.0,
+)
+"""Default trajectory solver settings (at most 6 x 15 iterations; chosen on the default scene,
+where 5 x 10 left more seeds unconverged; ``jaxplan sweep`` measures such choices)."""
+IK_SOLVER = SolverConfig(outer_iterations=5, inner_iterations=8, pose_penalty=1000.0)
+"""Default IK solver settings."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ProblemConfig:
+    """The shape of the trajectory problem."""
+
+    num_waypoints: int = 10
+    """One-step: T, the number of waypoints after the start."""
+    pick_waypoint: int = 5
+    """One-step: the waypoint with the pick pose (the place pose is at T)."""
+    two_step_waypoints: int = 5
+    """Two-step: waypoints of each of the two plans."""
+    interp_points: int = 5
+    """Collision check points between consecutive waypoints (besides the waypoints); 5 from
+    ``jaxplan sweep interp`` (``results/sweep_interp_cpu``: 2 loses a task, 8 gains none)."""
+    pre_poses: bool = True
+    """Constrain the waypoints before the pick and the place to the pre-grasp and pre-place
+    poses (``jaxplan.grasps``), so the hand closes in on the object, and carries it into the
+    rack, on short straight moves. Without them the hand turns on the final approach and
+    knocks the object in simulation (``jaxplan.rollout``)."""
+    margin: float = 0.005
+    """Collision margin of the sphere model [m] (the spheres themselves are conservative)."""
+    weights: tuple[float, ...] | None = None
+    """Per-joint weights of the joint-step cost (default: all 1, the paper's plain sum)."""
+    tilt_limit_deg: float = 15.0
+    """Largest tilt of the carried object from its start-vertical axis while it is carried
+    [deg]: a constraint of the problem, checked by verification and simulation."""
+    carried_spheres: int = 16
+    """The carried object's spheres are padded (repeated) to a multiple of this, so that
+    objects of different shapes share one compiled problem."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SeedingConfig:
+    """How the seeds are made: IK of the pick and place poses, then noisy interpolation."""
+
+    ik_restarts: int = 32
+    """IK restarts per grasp and target."""
+    pairing: str = "nearest"
+    """How a seed's place IK solution is paired with its pick solution: ``nearest`` (one of
+    the three closest in the arm joints: the carrying segment turns the wrist least) or
+    ``random``."""
+    grasps: int = 8
+    """Grasps planned for: the best ranked ones (``jaxplan.grasps``), repeated cyclically when a
+    task has fewer, so that every task has the same shapes and nothing recompiles."""
+    noise: tuple[float, ...] = (0.03, 0.03, 0.1, 0.03, 0.1, 0.1, 0.1, 0.1)
+    """Std of the Gaussian noise added to seed waypoints, per joint [m, rad]."""
+    ik_solver: SolverConfig = dataclasses.field(default_factory=lambda: IK_SOLVER)
+    """IK solver settings."""
+
+
+@dataclasses.dataclass(frozen=True)
+class VerificationConfig:
+    """MuJoCo's check of converged seeds on the real geometry (``jaxplan.verify``)."""
+
+    candidates: int = 16
+    """Converged seeds checked: the cheapest, at most this many, until one passes; with
+    simulation also the quickest (by timed motion), at most this many; two-step also checks at
+    most this many pick plans on their own."""
+    resolution: float = 0.005
+    """Largest motion of any point of the robot (or carried object) between two checked
+    samples [m]."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ExecutionConfig:
+    """Timing and simulated execution of the verified seeds (``jaxplan.execution``,
+    ``jaxplan.rollout``)."""
+
+    simulate: bool = True
+    """Time-parameterise and simulate the verified seeds and return the fastest executable one;
+    False: return the cheapest verified seed, unsimulated (faster; its timed execution is then
+    unchecked)."""
+    candidates: int = 8
+    """Verified seeds simulated: the quickest by their timed motion, at most this many, plus
+    the cheapest verified seed if it is not among them."""
+    backend: str | None = None
+    """Rollout backend: ``c`` (``mujoco.rollout``) or ``mjx``; default: ``mjx`` on a GPU."""
+    grasp_speed: float = GRASP_SPEED
+    """One-step: the largest palm speed at the pick [m/s]."""
+    dwell_s: float = CLOSE_TIME_S
+    """Two-step: standing time at the pick while the gripper closes [s]."""
+    limit_scale: float = 1.0
+    """The timing's velocity and acceleration limits: the robot's planner limits times this."""
+
+
+LAYERS = {
+    "problem": ProblemConfig,
+    "seeding": SeedingConfig,
+    "verification": VerificationConfig,
+    "execution": ExecutionConfig,
+}
+_FLAT: dict[str, tuple[str | None, str]] = {
+    **{f.name: ("problem", f.name) for f in dataclasses.fields(ProblemConfig)},
+    **{f.name: ("seeding", f.name) for f in dataclasses.fields(SeedingConfig)},
+    "verify_candidates": ("verification", "candidates"),
+    "verify_resolution": ("verification", "resolution"),
+    "simulate": ("execution", "simulate"),
+    "simulate_candidates": ("execution", "candidates"),
+    "backend": ("execution", "backend"),
+    "grasp_speed": ("execution", "grasp_speed"),
+    "dwell_s": ("execution", "dwell_s"),
+    "limit_scale": ("execution", "limit_scale"),
+    "solver": (None, "solver"),
+}
+"""Flat setting name -> (layer, field); ``solver`` is a field of ``PlanConfig`` itself."""
+_LATER = {
+    "verify_resolution",
+    "grasp_speed",
+    "dwell_s",
+    "limit_scale",
+    "tilt_limit_deg",
+    "grasps",
+    "carried_spheres",
+    "pairing",
+}
+"""Flat names added after results were first recorded: a record holds them only where they
+differ from the default, so that the trial keys of earlier runs stay the same."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanConfig:
+    """Every planner setting, by concern (host-side; the solvers' own settings are
+    ``SolverConfig`` pytrees)."""
+
+    problem: ProblemConfig = dataclasses.field(default_factory=ProblemConfig)
+    seeding: SeedingConfig = dataclasses.field(default_factory=SeedingConfig)
+    solver: SolverConfig = dataclasses.field(default_factory=lambda: TRAJECTORY_SOLVER)
+    """Trajectory solver settings."""
+    verification: VerificationConfig = dataclasses.field(default_factory=VerificationConfig)
+    execution: ExecutionConfig = dataclasses.field(default_factory=ExecutionConfig)
+
+    def replace(self, **settings: Any) -> PlanConfig:
+        """A copy with settings changed by their flat names (``setting_names()``)."""
+        unknown = sorted(set(settings) - set(_FLAT))
+        if unknown:
+            raise ConfigurationError(f"unknown plan setting(s) {unknown}; valid: {sorted(_FLAT)}")
+        out = self
+        for name, value in settings.items():
+            layer, field = _FLAT[name]
+            if layer is None:
+                out = dataclasses.replace(out, **{field: value})
+            else:
+                inner = dataclasses.replace(getattr(out, layer), **{field: value})
+                out = dataclasses.replace(out, **{layer: inner})
+        return out
+
+    def get(self, name: str) -> Any:
+        """A setting by its flat name."""
+        if name not in _FLAT:
+            raise ConfigurationError(f"unknown plan setting {name!r}; valid: {sorted(_FLAT)}")
+        layer, field = _FLAT[name]
+        return getattr(self if layer is None else getattr(self, layer), field)
+
+    def to_record(self) -> dict[str, Any]:
+        """The flat record (setting name -> value; the solvers as nested dicts), JSON-ready."""
+        default = PlanConfig()
+        out = {}
+        for name in _FLAT:
+            value = self.get(name)
+            if name in _LATER and value == default.get(name):
+                continue
+            out[name] = jsonable(value)
+        return out
+
+    @classmethod
+    def from_record(cls, record: dict[str, Any]) -> PlanConfig:
+        """A config from a flat record (``to_record``'s, or one written before the layers)."""
+        settings = dict(record)
+        for name in ("solver", "ik_solver"):
+            if isinstance(settings.get(name), dict):
+                settings[name] = SolverConfig(**settings[name])
+        for name in ("weights", "noise"):
+            if isinstance(settings.get(name), list):
+                settings[name] = tuple(settings[name])
+        return cls().replace(**settings)
+
+
+def setting_names() -> tuple[str, ...]:
+    """Every flat setting name that ``PlanConfig.replace`` accepts."""
+    return tuple(_FLAT)

@@ -1,0 +1,377 @@
+"""The whole plan of a pick-and-place: candidates, MuJoCo verification, simulated execution, and
+the seed that is returned.
+
+``plan(scene, mode="one-step")`` plans the whole task as one trajectory (the paper: 10 waypoints,
+pick pose at waypoint 5, place pose at 10); ``mode="two-step"`` is the classical pipeline: it
+plans pick trajectories (5 waypoints), takes the cheapest one that MuJoCo verifies, as a pick
+planner on its own would, and then plans the place trajectory (5 waypoints, the object in the
+hand) from where it ends. The candidates come from ``jaxplan.planner`` (every seed in one
+compiled call); MuJoCo's collision detection on the real geometry checks them
+(``jaxplan.verify``); with simulation on (the default) the verified seeds that would run fastest
+are timed (``jaxplan.execution``) and executed in MuJoCo with a real grasp
+(``jaxplan.rollout``), and the fastest executable one is returned; without it, the cheapest
+verified seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import jax
+import numpy as np
+from jax.sharding import Mesh
+
+from . import compile_cache
+from .config import PlanConfig
+from .errors import ConfigurationError
+from .execution import Execution, motion_times
+from .grasps import Grasp
+from .planner import (
+    Candidates,
+    Prepared,
+    by_cost,
+    check_arguments,
+    one_step_candidates,
+    pick_candidates,
+    place_candidates,
+    prepare,
+)
+from .progress import Progress, silent
+from .rollout import Tolerances, Verdict, evaluate, fastest_executable
+from .scene import Scene
+from .solver import Status
+from .task import Task
+from .timing import TimingLimits
+from .verify import Verification, verify_execution, verify_trajectory
+
+SIMULATED_TILT_ALLOWANCE_DEG = 5.0
+"""How much more the simulated object may tilt in the pads than the plan tilts the palm
+[deg]: the planned tilt bound holds kinematically (the problem and the verification), the
+grip of a real gripper lets the object turn a little in it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """Every seed's result and the returned one."""
+
+    mode: str
+    scene: str
+    """The scene's MJCF file."""
+    joint_names: tuple[str, ...]
+    waypoints: np.ndarray
+    """(S, T+1, 8) every seed's waypoints, start included."""
+    status: np.ndarray
+    """(S,) solver status per seed (``Status``), on the sphere model."""
+    cost: np.ndarray
+    """(S,) sum of squared joint steps [m^2 + rad^2]."""
+    position_error: np.ndarray
+    """(S,) largest palm position error at the pose waypoints [m]."""
+    rotation_error: np.ndarray
+    """(S,) largest palm rotation error [rad]."""
+    min_clearance: np.ndarray
+    """(S,) smallest sphere-model clearance over all check points [m]."""
+    grasp: np.ndarray
+    """(S,) index into ``grasps`` of the grasp each seed uses."""
+    grasps: tuple[Grasp, ...]
+    verifications: tuple[Verification | None, ...]
+    """Per seed: its MuJoCo verification, None where it was not checked."""
+    best: int | None
+    """The returned seed: the fastest one whose simulated execution is executable (with
+    simulation), else the cheapest verified one; None when no seed passed."""
+    pick_waypoint: int
+    place_waypoint: int
+    planning_time_s: float
+    simulation_time_s: float = 0.0
+    """Time spent timing and simulating the candidates (after planning) [s]."""
+    verdicts: tuple[Verdict | None, ...] = ()
+    """Per seed: its simulated execution's verdict, None where it was not simulated (empty
+    without simulation)."""
+    simulated_seeds: tuple[int, ...] = ()
+    """The simulated seeds, in the order of ``executions``."""
+    executions: Execution | None = None
+    """The timed executions of ``simulated_seeds`` (``execution.Execution``); None without
+    simulation."""
+    lowest_cost: int | None = None
+    """What taking the lowest cost would return: the first of the verification candidates
+    (cheapest converged seeds) that passes verification (None if none does)."""
+
+    @property
+    def success(self) -> bool:
+        return self.best is not None
+
+    @property
+    def best_waypoints(self) -> np.ndarray | None:
+        return None if self.best is None else self.waypoints[self.best]
+
+    def path_length(self, seed: int | None = None) -> float:
+        """Sum of joint-space step norms of a seed's waypoints (default: the best) [m + rad]."""
+        seed = self.best if seed is None else seed
+        if seed is None:
+            return float("nan")
+        return float(np.sum(np.linalg.norm(np.diff(self.waypoints[seed], axis=0), axis=1)))
+
+    def status_names(self) -> list[str]:
+        return [Status(int(s)).name.lower() for s in self.status]
+
+    @property
+    def verified_seeds(self) -> tuple[int, ...]:
+        """Seeds that were checked in MuJoCo (passed or not)."""
+        return tuple(s for s, v in enumerate(self.verifications) if v is not None)
+
+    @property
+    def best_verdict(self) -> Verdict | None:
+        """The returned seed's simulated verdict (None if it was not simulated)."""
+        if self.best is None or not self.verdicts:
+            return None
+        return self.verdicts[self.best]
+
+    @property
+    def execution_time_s(self) -> float | None:
+        """Simulated execution time of the returned seed [s] (None if not simulated)."""
+        verdict = self.best_verdict
+        return None if verdict is None else float(verdict.execution_time_s)
+
+    @property
+    def best_execution(self) -> Execution | None:
+        """The returned seed's timed execution (one candidate), or None if not simulated."""
+        if self.best is None or self.best not in self.simulated_seeds:
+            return None
+        return self.executions[self.simulated_seeds.index(self.best)]
+
+
+def plan_many(
+    scenes: list[Scene],
+    mode: str = "one-step",
+    num_seeds: int = 16,
+    key: int | jax.Array = 0,
+    config: PlanConfig | None = None,
+    mesh: Mesh | None = None,
+    tasks: list[Task | None] | None = None,
+    progress: Progress = silent,
+) -> list[Plan]:
+    """Plan several tasks (e.g. one scene with its object at different places) at once: the
+    seeds of all tasks are optimised in one compiled call. The tasks must share their
+    structure (the same robot, obstacle count and settings). Each ``Plan``'s planning time is
+    the time until the whole batch was done. The seeds are sharded over ``mesh`` (default:
+    every local device; see ``jaxplan.sharding``). ``tasks`` (one per scene, None for the
+    scene's own) plans for a task modelled otherwise, e.g. ``perception.perceived_task``.
+    ``progress(phase, message)`` is told each phase as it starts (``jaxplan.progress``)."""
+    config = config or PlanConfig()
+    check_arguments(mode, num_seeds, config)
+    compile_cache.enable()
+    if not scenes:
+        raise ConfigurationError("plan_many needs at least one scene")
+    tasks = [None] * len(scenes) if tasks is None else list(tasks)
+    if len(tasks) != len(scenes):
+        raise ConfigurationError(f"{len(tasks)} tasks given for {len(scenes)} scenes")
+    preps = [
+        prepare(sc, mode, num_seeds, key, config, task, progress)
+        for sc, task in zip(scenes, tasks, strict=True)
+    ]
+    if mode == "one-step":
+        candidates = one_step_candidates(preps, mesh, progress)
+        pick_verified = [True] * len(preps)
+    else:
+        # the classical two-step: the pick plan is chosen on its own (the cheapest one that
+        # MuJoCo verifies), then every seed plans the place from where it ends
+        picks = pick_candidates(preps, mesh, progress)
+        progress("verify", "the pick plans, cheapest first, until one passes")
+        choices = [choose_pick_plan(p, c) for p, c in zip(preps, picks, strict=True)]
+        candidates = place_candidates(preps, picks, [c for c, _ in choices], mesh, progress)
+        pick_verified = [ok for _, ok in choices]
+    plans = [
+        _finish(p, c, verify, progress)
+        for p, c, verify in zip(preps, candidates, pick_verified, strict=True)
+    ]
+    done = sum(p.success for p in plans)
+    progress("done", f"{done} of {len(plans)} task(s) planned")
+    return plans
+
+
+def plan(
+    scene: Scene,
+    mode: str = "one-step",
+    num_seeds: int = 16,
+    key: int | jax.Array = 0,
+    config: PlanConfig | None = None,
+    mesh: Mesh | None = None,
+    task: Task | None = None,
+    progress: Progress = silent,
+) -> Plan:
+    """Plan a pick-and-place for ``num_seeds`` seeds and return every seed's result (seeds
+    sharded over ``mesh``, default every local device). ``task`` replaces the scene's own
+    task (e.g. ``perception.perceived_task(scene)``: plan on what the robot sees, verify on the
+    truth). The default 16 seeds is the fewest with the best success rate in ``jaxplan sweep
+    seeds`` (``results/sweep_seeds_gpu``). ``progress``: see ``plan_many``."""
+    return plan_many(
+        [scene], mode=mode, num_seeds=num_seeds, key=key, config=config, mesh=mesh,
+        tasks=[task], progress=progress,
+    )[0]  # fmt: skip
+
+
+def choose_pick_plan(p: Prepared, picks: Candidates) -> tuple[int, bool]:
+    """Two-step: the seed whose pick plan is executed, chosen as a pick planner on its own
+    would: the cheapest converged pick plan that MuJoCo verifies (at most the verification's
+    ``candidates`` are checked), and whether one did; else the cheapest pick plan, converged
+    ones first (the plan then fails: no pick plan to execute)."""
+    order, converged = by_cost(picks.result.status, picks.result.cost)
+    check = p.config.verification
+    for s in order[converged[order]][: check.candidates]:
+        grasp = p.task.grasps[p.grasp_of_seed[s]]
+        if verify_trajectory(
+            p.task.real,
+            picks.waypoints[s],
+            picks.pick_waypoint,
+            None,
+            grasp,
+            check.resolution,
+            p.config.problem.tilt_limit_deg,
+        ).ok:
+            return int(s), True
+    return int(order[0]), False
+
+
+def _check_executed(p: Prepared, evaluation, seeds: list[int], resolution: float) -> list[Verdict]:
+    """The simulated verdicts, with the executed trajectory itself checked kinematically
+    (``verify.verify_execution``): the executable candidates, fastest first, until one passes;
+    one that fails is not executable (the reason says why). The simulation watches the
+    simulated robot; this watches the commanded one, on the real geometry."""
+    verdicts = list(evaluation.verdicts)
+    ex = evaluation.executions
+    order = sorted(
+        (i for i, v in enumerate(verdicts) if v.executable),
+        key=lambda i: verdicts[i].execution_time_s,
+    )
+    for i in order:
+        grasp = p.task.grasps[p.grasp_of_seed[seeds[i]]]
+        report = verify_execution(
+            p.task.real,
+            np.asarray(ex.q_ref[i]),
+            ex.rate,
+            int(ex.close_tick[i]),
+            int(ex.release_tick[i]),
+            float(ex.pick_support_until[i]),
+            float(ex.place_support_from[i]),
+            grasp,
+            resolution,
+            p.config.problem.tilt_limit_deg,
+        )
+        if report.ok:
+            break
+        verdicts[i] = dataclasses.replace(
+            verdicts[i], executable=False, reasons=verdicts[i].reasons + report.problems[:3]
+        )
+    return verdicts
+
+
+def _finish(
+    p: Prepared, candidates: Candidates, verify: bool = True, progress: Progress = silent
+) -> Plan:
+    """Verify converged seeds and assemble the Plan: the cheapest verified seed; with
+    simulation also the quickest ones (by their timed motion) until the execution's
+    ``candidates`` pass, all of which are simulated. ``verify=False`` (a two-step whose pick
+    plans all failed verification) checks none: the plan fails."""
+    fields = candidates.result
+    waypoints = candidates.waypoints
+    pick_wp, place_wp = candidates.pick_waypoint, candidates.place_waypoint
+    status, cost = np.asarray(fields.status), np.asarray(fields.cost)
+    check, run = p.config.verification, p.config.execution
+    limits = TimingLimits.from_robot(p.scene.robot, run.limit_scale)
+    verifications: list[Verification | None] = [None] * len(status)
+    by_cost_all, converged = by_cost(status, cost)
+    order = [int(s) for s in by_cost_all if converged[s]] if verify else []
+
+    def passes(s: int) -> bool:
+        if verifications[s] is None:
+            grasp = p.task.grasps[p.grasp_of_seed[s]]
+            verifications[s] = verify_trajectory(
+                p.task.real, waypoints[s], pick_wp, place_wp, grasp, check.resolution,
+                p.config.problem.tilt_limit_deg,
+            )  # fmt: skip
+        return verifications[s].ok
+
+    passed: list[int] = []
+    if order:
+        progress("verify", f"{len(order)} converged seeds in MuJoCo, on the real geometry")
+    if run.simulate and order:
+        # verify the candidates that would run fastest first (the simulation measures time,
+        # and the cheapest plans are often not the quickest: the cost weighs base metres and
+        # arm radians alike); timed for every seed, so the shapes do not depend on how many
+        # converged
+        finite = np.all(np.isfinite(waypoints), axis=(1, 2))  # a diverged seed stays out
+        times = motion_times(
+            p.scene.robot,
+            np.where(finite[:, None, None], waypoints, waypoints[:, :1]),
+            mode=p.mode,
+            pick_waypoint=pick_wp,
+            place_waypoint=place_wp,
+            limits=limits,
+            grasp_speed=run.grasp_speed,
+            dwell_s=run.dwell_s,
+        )
+        times = np.where(finite, times, np.inf)
+        by_time = [int(s) for s in np.argsort(times, kind="stable") if converged[s]]
+        for s in by_time[: check.candidates]:
+            if len(passed) >= run.candidates:
+                break
+            if passes(s):
+                passed.append(s)
+    lowest_cost = next((s for s in order[: check.candidates] if passes(s)), None)
+    if lowest_cost is not None and lowest_cost not in passed:
+        passed.append(lowest_cost)  # simulated too: what taking the lowest cost would give
+    best, verdicts, executions = lowest_cost, (), None
+    planned = time.perf_counter()
+    if run.simulate and passed:
+        progress("simulate", f"{len(passed)} verified seeds executed in MuJoCo")
+        grasps = [p.task.grasps[p.grasp_of_seed[s]] for s in passed]
+        evaluation = evaluate(
+            p.scene,
+            waypoints[passed],
+            mode=p.mode,
+            pick_waypoint=pick_wp,
+            place_waypoint=place_wp,
+            grasp_speed=run.grasp_speed,
+            dwell_s=run.dwell_s,
+            limits=limits,
+            palm_pick_pose=(
+                np.stack([g.pick_pos for g in grasps]),
+                np.stack([g.pick_rot for g in grasps]),
+            ),
+            backend=run.backend,
+            contacts=p.task.real.contacts,
+            tolerances=Tolerances(
+                carry_tilt_deg=p.config.problem.tilt_limit_deg + SIMULATED_TILT_ALLOWANCE_DEG
+            ),
+        )
+        checked = _check_executed(p, evaluation, passed, check.resolution)
+        per_seed: list[Verdict | None] = [None] * len(status)
+        for s, v in zip(passed, checked, strict=True):
+            per_seed[s] = v
+        verdicts = tuple(per_seed)
+        executions = evaluation.executions
+        best = None if (i := fastest_executable(checked)) is None else passed[i]
+    simulation_time = time.perf_counter() - planned
+    return Plan(
+        mode=p.mode,
+        scene=str(p.scene.path),
+        joint_names=p.scene.robot.planning_joint_names,
+        waypoints=waypoints,
+        status=status,
+        cost=cost,
+        position_error=np.asarray(fields.position_error),
+        rotation_error=np.asarray(fields.rotation_error),
+        min_clearance=np.asarray(fields.min_clearance),
+        grasp=p.grasp_of_seed,
+        grasps=p.task.grasps,
+        verifications=tuple(verifications),
+        best=best,
+        pick_waypoint=pick_wp,
+        place_waypoint=place_wp,
+        planning_time_s=planned - p.start,
+        simulation_time_s=simulation_time,
+        verdicts=verdicts,
+        simulated_seeds=tuple(passed) if run.simulate else (),
+        executions=executions,
+        lowest_cost=lowest_cost,
+    )

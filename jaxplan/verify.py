@@ -1,0 +1,282 @@
+"""MuJoCo's check of a planned trajectory on the real geometry (not the sphere model).
+
+``verify_trajectory(task, waypoints, pick_waypoint, place_waypoint, grasp)`` checks the palm
+poses at the pick and place waypoints (1 mm, 0.01 rad), the joint limits, and every contact
+along the waypoints and their straight-line interpolation, sampled so finely that no point of the
+robot or of the carried object moves more than ``resolution`` between two samples. Which
+contacts are intended is the task's ``ContactRules`` (``jaxplan.contacts``), the same rule that
+built the problem.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from .contacts import Allowed
+from .grasps import Grasp
+from .kinematics import joint_values
+from .problem import rotation_log
+from .task import Task
+
+POSITION_TOLERANCE = 1e-3
+"""Largest palm position error at a pose waypoint [m]."""
+ROTATION_TOLERANCE = 1e-2
+"""Largest palm rotation error at a pose waypoint [rad]."""
+PENETRATION_TOLERANCE = 0.002
+"""Deepest an intended contact of the robot with the pick object may be [m]: a touch of the
+hand is intended, a palm or finger inside the object is not (it would break the hand or push
+the object)."""
+REACH_RADIUS = 1.4
+"""Farthest any point of the robot (carried object included) gets from the base's vertical
+axis and from the arm's joint axes [m]; it bounds how far a point moves per radian."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Verification:
+    """The outcome of ``verify_trajectory``."""
+
+    ok: bool
+    """Every check passed."""
+    problems: tuple[str, ...]
+    """What failed (at most 10 lines), empty if ``ok``."""
+    pose_errors: dict[str, tuple[float, float]]
+    """``pick``/``place`` -> palm position [m] and rotation [rad] error."""
+    worst_contact: tuple[str, str, float] | None
+    """The deepest disallowed contact found: geom names and distance [m] (negative)."""
+
+
+def samples_for(q_a: np.ndarray, q_b: np.ndarray, resolution: float) -> int:
+    """Samples on the straight segment q_a -> q_b so that no point moves more than
+    ``resolution`` between two: base translation plus lift (times 1.5: the torso follows at
+    half speed) plus reach times the rotation of the yaw and arm joints."""
+    step = np.abs(np.asarray(q_b) - np.asarray(q_a))
+    bound = step[0] + step[1] + 1.5 * step[3] + REACH_RADIUS * (step[2] + np.sum(step[4:]))
+    return max(2, int(np.ceil(bound / resolution)))
+
+
+class _Checker:
+    """A task's model resolved once for kinematic checks: ids, masks, one ``MjData``."""
+
+    def __init__(self, task: Task):
+        scene = task.scene
+        model = scene.model
+        self.scene, self.model, self.robot = scene, model, scene.robot
+        self.data = mujoco.MjData(model)
+        self.adr = self.robot.qpos_addresses(model)
+        obj_body = model.body(task.pick_object).id
+        self.obj_adr = model.jnt_qposadr[model.body_jntadr[obj_body]]
+        self.palm = model.body("hand_palm_link").id
+        robot_bodies = [model.body(n).id for n in self.robot.body_names]
+        hand_bodies = [model.body(n).id for n in task.contacts.hand_links]
+        self.robot_geom = np.isin(model.geom_bodyid, robot_bodies)
+        self.hand_geom = np.isin(model.geom_bodyid, hand_bodies)
+        self.obj_geom = model.geom_bodyid == obj_body
+        self.pick_support = model.geom(task.pick_support).id
+        self.place_support = model.geom(task.place_support).id
+
+    def set_state(self, joints: np.ndarray, palm_T_object=None) -> None:
+        """The start state with the robot's joints at ``joints`` (``robot.joint_names`` order)
+        and the object in the palm if given; kinematics and collision detection only."""
+        model, data = self.model, self.data
+        data.qpos[:] = self.scene.qpos_start
+        data.qpos[self.adr] = joints
+        if palm_T_object is not None:
+            mujoco.mj_kinematics(model, data)
+            p_palm, r_palm = data.xpos[self.palm], data.xmat[self.palm].reshape(3, 3)
+            p, r = palm_T_object
+            data.qpos[self.obj_adr : self.obj_adr + 3] = p_palm + r_palm @ p
+            quat = np.zeros(4)
+            mujoco.mju_mat2Quat(quat, (r_palm @ r).reshape(-1))
+            data.qpos[self.obj_adr + 3 : self.obj_adr + 7] = quat
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+
+    def carried_tilt_deg(self, grasp: Grasp) -> float:
+        """Tilt of the carried object's start-vertical axis from the vertical in the current
+        state [deg] (the palm frame keeps the world's up of the grasp)."""
+        palm_rot = self.data.xmat[self.palm].reshape(3, 3)
+        up = palm_rot @ (np.asarray(grasp.pick_rot).T @ np.array([0.0, 0.0, 1.0]))
+        return float(np.degrees(np.arccos(np.clip(up[2], -1.0, 1.0))))
+
+    def tilt_problem(self, grasp: Grasp, limit_deg: float, where: str, problems: list) -> bool:
+        """Whether the carried object is tilted beyond ``limit_deg`` in the current state; if
+        so, the problem (``where`` it happened) is added to ``problems``."""
+        tilt = self.carried_tilt_deg(grasp)
+        if tilt <= limit_deg + 1e-6:
+            return False
+        problems.append(f"carried object tilted {tilt:.1f} deg > {limit_deg:g} {where}")
+        return True
+
+    def allowed_partners(self, allowed) -> np.ndarray:
+        """Geoms the pick object may touch under ``contacts.Allowed``."""
+        partner = np.zeros(self.model.ngeom, bool)
+        if allowed.hand_object:
+            partner |= self.hand_geom
+        if allowed.object_rests:
+            partner |= ~self.robot_geom
+        if allowed.pick_support:
+            partner[self.pick_support] = True
+        if allowed.place_support:
+            partner[self.place_support] = True
+        return partner
+
+    def worst_disallowed(self, allowed_partner: np.ndarray) -> tuple[str, str, float] | None:
+        """The deepest contact of the current state that the rule does not allow."""
+        data, n = self.data, self.data.ncon
+        if n == 0:
+            return None
+        g1, g2 = data.contact.geom1[:n], data.contact.geom2[:n]
+        dist = data.contact.dist[:n]
+        robot, obj = self.robot_geom, self.obj_geom
+        involved = robot[g1] | robot[g2] | obj[g1] | obj[g2]
+        partner = np.where(obj[g1], g2, np.where(obj[g2], g1, -1))
+        intended = (partner >= 0) & allowed_partner[np.maximum(partner, 0)]
+        by_robot = robot[g1] | robot[g2]
+        intended &= ~by_robot | (dist >= -PENETRATION_TOLERANCE)
+        bad = np.flatnonzero((dist < 0) & involved & ~intended)
+        if len(bad) == 0:
+            return None
+        c = bad[np.argmin(dist[bad])]
+        return (self.model.geom(g1[c]).name, self.model.geom(g2[c]).name, float(dist[c]))
+
+
+def verify_trajectory(
+    task: Task,
+    waypoints: np.ndarray,
+    pick_waypoint: int,
+    place_waypoint: int | None,
+    grasp: Grasp,
+    resolution: float = 0.005,
+    tilt_limit_deg: float = 15.0,
+) -> Verification:
+    """Check a trajectory (T + 1, 8), start included, with MuJoCo on the real geometry of
+    ``task`` (see the module docstring); the carried object's tilt from its start-vertical axis
+    stays within ``tilt_limit_deg`` at every sample. ``place_waypoint=None`` checks a pick plan
+    alone (it ends at the pick)."""
+    check = _Checker(task)
+    robot = check.robot
+    problems: list[str] = []
+    lower, upper = np.asarray(robot.q_lower), np.asarray(robot.q_upper)
+    if np.any(waypoints < lower - 1e-9) or np.any(waypoints > upper + 1e-9):
+        problems.append("joint limits exceeded")
+    T = waypoints.shape[0] - 1
+    # robot joint values are affine in q (couplings are linear): interpolate them directly
+    waypoint_joints = np.asarray(joint_values(robot, jnp.asarray(waypoints)))
+    pose_errors = {}
+    targets = [("pick", pick_waypoint, grasp.pick_pos, grasp.pick_rot)]
+    if place_waypoint is not None:
+        targets.append(("place", place_waypoint, grasp.place_pos, grasp.place_rot))
+    for label, t, pos, rot in targets:
+        check.set_state(waypoint_joints[t])
+        palm_pos = check.data.xpos[check.palm]
+        palm_rot = check.data.xmat[check.palm].reshape(3, 3)
+        err_p = float(np.linalg.norm(palm_pos - pos))
+        err_r = float(np.linalg.norm(rotation_log(jnp.asarray(rot.T @ palm_rot))))
+        pose_errors[label] = (err_p, err_r)
+        if err_p > POSITION_TOLERANCE or err_r > ROTATION_TOLERANCE:
+            problems.append(f"{label} pose error {err_p * 1e3:.2f} mm, {err_r:.4f} rad")
+    worst, tilted = None, False
+    for seg in range(T):
+        samples = samples_for(waypoints[seg], waypoints[seg + 1], resolution)
+        alpha = np.arange(samples + (seg == T - 1))[:, None] / samples
+        joints = (1 - alpha) * waypoint_joints[seg] + alpha * waypoint_joints[seg + 1]
+        allowed = task.contacts.at(seg, seg + 1, pick_waypoint, place_waypoint)
+        allowed_partner = check.allowed_partners(allowed)
+        for k in range(len(joints)):
+            check.set_state(joints[k], grasp.palm_T_object if allowed.carrying else None)
+            if allowed.carrying and not tilted:
+                tilted = check.tilt_problem(grasp, tilt_limit_deg, f"on segment {seg}", problems)
+            contact = check.worst_disallowed(allowed_partner)
+            if contact is None:
+                continue
+            if worst is None or contact[2] < worst[2]:
+                worst = contact
+            problems.append(
+                f"contact {contact[0]} / {contact[1]} ({round(contact[2], 4)} m) on segment {seg}"
+            )
+            break
+    return Verification(
+        ok=not problems,
+        problems=tuple(problems[:10]),
+        pose_errors=pose_errors,
+        worst_contact=worst,
+    )
+
+
+def verify_execution(
+    task: Task,
+    q_ref: np.ndarray,
+    rate: float,
+    close_tick: int,
+    release_tick: int,
+    pick_support_until: float,
+    place_support_from: float,
+    grasp: Grasp,
+    resolution: float = 0.005,
+    tilt_limit_deg: float = 15.0,
+) -> Verification:
+    """Check the trajectory that is executed (the timed reference at the control ticks,
+    ``q_ref`` (N, 8), as ``jaxplan.execution`` builds it) with MuJoCo on the real geometry, up
+    to the release: joint limits at every tick, and contacts along the ticks and the straight
+    lines between them (sampled to ``resolution``), under the same contact rule in time as the
+    simulation: the object is carried from ``close_tick`` on, may touch its pick support until
+    ``pick_support_until`` and the place support from ``place_support_from`` [s]. The spline
+    between the waypoints is not their straight interpolation, which ``verify_trajectory``
+    checks: a corner it cuts is found here. The carried object's tilt stays within
+    ``tilt_limit_deg`` at every tick."""
+    check = _Checker(task)
+    robot = check.robot
+    q = np.asarray(q_ref, dtype=float)[: int(release_tick) + 1]
+    problems: list[str] = []
+    lower, upper = np.asarray(robot.q_lower), np.asarray(robot.q_upper)
+    below, above = q < lower - 1e-9, q > upper + 1e-9
+    if np.any(below | above):
+        k, j = np.argwhere(below | above)[0]
+        problems.append(
+            f"timed trajectory leaves the limits of {robot.planning_joint_names[j]} "
+            f"({q[k, j]:.4f}, range {lower[j]:.3f} .. {upper[j]:.3f}) at {k / rate:.2f} s"
+        )
+    joints = np.asarray(joint_values(robot, jnp.asarray(q)))
+    worst, tilted = None, False
+    partners = {}
+    for k in range(len(q) - 1):
+        t = k / rate
+        carrying = k >= close_tick
+        allowed = Allowed(
+            carrying=carrying,
+            hand_object=True,
+            object_rests=not carrying,
+            pick_support=carrying and t <= pick_support_until,
+            place_support=carrying and t >= place_support_from,
+        )
+        if allowed not in partners:
+            partners[allowed] = check.allowed_partners(allowed)
+        samples = samples_for(q[k], q[k + 1], resolution)
+        for alpha in np.arange(samples) / samples:
+            check.set_state(
+                (1 - alpha) * joints[k] + alpha * joints[k + 1],
+                grasp.palm_T_object if carrying else None,
+            )
+            if carrying and alpha == 0 and not tilted:
+                where = f"at {t:.2f} s (timed trajectory)"
+                tilted = check.tilt_problem(grasp, tilt_limit_deg, where, problems)
+            contact = check.worst_disallowed(partners[allowed])
+            if contact is not None:
+                break
+        if contact is None:
+            continue
+        if worst is None or contact[2] < worst[2]:
+            worst = contact
+        problems.append(
+            f"timed trajectory: contact {contact[0]} / {contact[1]} ({round(contact[2], 4)} m) "
+            f"at {t:.2f} s"
+        )
+        if len(problems) >= 10:
+            break
+    return Verification(
+        ok=not problems, problems=tuple(problems), pose_errors={}, worst_contact=worst
+    )

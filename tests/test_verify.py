@@ -1,0 +1,120 @@
+"""``jaxplan.verify``: MuJoCo's check on the real geometry rejects what would hurt, on
+hand-made plans: the palm inside the object at the grasp, the open hand scraping a neighbour,
+and an executed (timed) trajectory that cuts a corner its waypoints' straight lines miss."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import jaxplan
+from jaxplan.verify import PENETRATION_TOLERANCE, verify_execution, verify_trajectory
+
+
+def _ik(robot, q0, pos, rot, iterations=300):
+    """Damped least squares on the palm pose (jaxplan's FK, checked against MuJoCo elsewhere),
+    joints at a limit that the step would push past held there."""
+    lower, upper = np.asarray(robot.q_lower), np.asarray(robot.q_upper)
+    q = np.array(q0, dtype=float)
+    for _ in range(iterations):
+        p, r = (np.asarray(x) for x in jaxplan.frame_pose(robot, q, "hand_palm_link"))
+        e_rot = 0.5 * (np.cross(r[:, 0], rot[:, 0]) + np.cross(r[:, 1], rot[:, 1])
+                       + np.cross(r[:, 2], rot[:, 2]))  # fmt: skip
+        err = np.concatenate([pos - p, e_rot])
+        if np.linalg.norm(err) < 1e-9:
+            break
+        J = np.asarray(jaxplan.frame_jacobian(robot, q, "hand_palm_link"))
+        free = np.ones(len(q), bool)
+        for _ in range(len(q)):
+            Jf = J * free
+            step = Jf.T @ np.linalg.solve(Jf @ Jf.T + 1e-8 * np.eye(6), err)
+            blocked = free & (
+                ((q <= lower + 1e-12) & (step < 0)) | ((q >= upper - 1e-12) & (step > 0))
+            )
+            if not blocked.any():
+                break
+            free &= ~blocked
+        q = np.clip(q + step, lower, upper)
+    return q
+
+
+@pytest.fixture(scope="module")
+def task(scene):
+    return jaxplan.resolve_task(scene)
+
+
+@pytest.fixture(scope="module")
+def approach(task, scene):
+    """A pick plan of the task's best grasp: start, the pre-grasp pose, the pick pose."""
+    grasp = task.grasps[0]
+    robot = scene.robot
+    q_pre = _ik(robot, scene.q_start, grasp.pre_pick_pos, grasp.pick_rot)
+    q_pick = _ik(robot, q_pre, grasp.pick_pos, grasp.pick_rot)
+    return grasp, np.stack([scene.q_start, q_pre, q_pick])
+
+
+def test_the_hand_made_approach_is_clean(task, approach):
+    grasp, waypoints = approach
+    report = verify_trajectory(task, waypoints, 2, None, grasp)
+    assert report.ok, report.problems
+
+
+def test_palm_inside_the_object_at_the_grasp_is_rejected(task, scene, approach):
+    """The grasp pose pushed 2 cm deeper along the approach: the palm enters the object (a
+    touch of the hand is intended, a palm inside the object is not)."""
+    grasp, waypoints = approach
+    deeper = grasp.pick_pos + (grasp.standoff + 0.01) * grasp.pick_rot[:, 2]
+    bad = dataclasses.replace(grasp, pick_pos=deeper)
+    q_in = _ik(scene.robot, waypoints[2], deeper, grasp.pick_rot)
+    report = verify_trajectory(task, np.stack([*waypoints[:2], q_in]), 2, None, bad)
+    assert not report.ok
+    contact = report.worst_contact
+    assert task.pick_object in contact[:2] and contact[2] < -PENETRATION_TOLERANCE, report.problems
+    assert any("segment 1" in p for p in report.problems)
+
+
+def test_the_open_hand_scraping_a_neighbour_is_rejected(task, scene, approach):
+    """On the way to the pre-grasp pose the open hand passes through the soup can beside the
+    juice box: any contact of the hand with another object is disallowed."""
+    grasp, waypoints = approach
+    can, _ = scene.body_pose("soup_can")
+    through = _ik(scene.robot, waypoints[1], can - 0.07 * grasp.pick_rot[:, 2], grasp.pick_rot)
+    plan = np.stack([waypoints[0], through, *waypoints[1:]])
+    report = verify_trajectory(task, plan, 3, None, grasp)
+    assert not report.ok
+    assert "soup_can" in report.worst_contact[:2], report.problems
+
+
+def test_a_timed_trajectory_cutting_a_corner_is_rejected(task, scene, approach):
+    """The open hand, pointing down over a free part of the table, moved sideways: its
+    waypoints and their straight line are clear; executed along a curve that dips it 12 cm, the
+    fingers enter the table top: only the check of the executed trajectory sees it."""
+    grasp, _ = approach
+    robot = scene.robot
+    down = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # palm +z down
+    q_a = _ik(robot, scene.q_start, np.array([0.75, -0.12, 0.56]), down)
+    q_b = _ik(robot, q_a, np.array([0.75, -0.32, 0.56]), down)
+    assert np.linalg.norm(np.asarray(jaxplan.frame_pose(robot, q_b, "hand_palm_link")[0])
+                          - [0.75, -0.32, 0.56]) < 1e-6  # fmt: skip
+    s = np.linspace(0.0, 1.0, 201)[:, None]
+    straight = (1 - s) * q_a + s * q_b
+    assert q_a[3] > 0.12 and q_b[3] > 0.12  # the lift can dip that far
+    kwargs = dict(rate=100.0, close_tick=10_000, release_tick=200, pick_support_until=0.0,
+                  place_support_from=1e9, grasp=grasp)  # fmt: skip
+    clean = verify_execution(task, straight, **kwargs)
+    assert clean.ok, clean.problems
+    waypoints = verify_trajectory(task, np.stack([scene.q_start, q_a, q_b]), 2, None, grasp)
+    assert not any("contact" in p and "segment 1" in p for p in waypoints.problems)
+    curved = straight.copy()
+    curved[:, 3] -= 0.12 * np.sin(np.pi * s[:, 0])
+    report = verify_execution(task, curved, **kwargs)
+    assert not report.ok and "timed trajectory: contact" in report.problems[0]
+    assert "table_top" in report.worst_contact[:2], report.problems
+
+
+def test_a_timed_trajectory_past_a_joint_limit_is_rejected(task, scene, approach):
+    grasp, waypoints = approach
+    q_ref = np.repeat(waypoints[1][None], 50, axis=0)
+    q_ref[20:30, 5] = np.asarray(scene.robot.q_upper)[5] + 0.005  # arm_roll 5 mrad past
+    report = verify_execution(task, q_ref, 100.0, 10_000, 49, 0.0, 1e9, grasp)
+    assert not report.ok and "leaves the limits of arm_roll_joint" in report.problems[0]
