@@ -1,19 +1,63 @@
-"""Time parameterisation: a C2 spline through the waypoints, timed as fast as the joint limits allow.
+"""Time parameterisation: a cubic spline through the waypoints that keeps the joint range, timed
+as fast as the joint limits allow.
 
-The geometric path is the natural cubic spline ``q(s)`` through the ``K + 1`` waypoints with knots
-at ``s = 0, 1, ..., K`` (second derivative zero at both ends; the same curve as SciPy's
-``CubicSpline(range(K + 1), waypoints, bc_type="natural")``). It is timed by TOPP-RA's
-reachability analysis on a fixed grid of ``points_per_segment`` intervals per segment: a backward
-pass computes the largest reachable path speed at every grid point, a forward pass takes the
-largest admissible path acceleration, and the trajectory starts and ends at rest.
+The geometric path ``q(s)`` is a piecewise cubic through the ``K + 1`` waypoints with knots at
+``s = 0, 1, ..., K`` (``bounded_spline``). If the natural cubic spline (C2, second derivative zero
+at both ends; the same curve as SciPy's ``CubicSpline(range(K + 1), waypoints,
+bc_type="natural")``) stays inside the joint range, the path is that spline. But the natural
+spline overshoots its knots, and a waypoint on (or near) a joint limit then puts the path outside
+the range, which a trajectory controller rejects. The fix clamps knot tangents:
+
+- Written in Bernstein form, segment k of joint j has the control points ``y_k``,
+  ``y_k + m_k / 3``, ``y_{k+1} - m_{k+1} / 3``, ``y_{k+1}`` (``m`` the tangents dq/ds at the
+  knots), and a cubic lies in the convex hull of its control points. So if every control point is
+  in ``[lower, upper]``, the whole segment is, at every ``s``, not only at the knots. For the
+  tangent at knot k that is ``|m_k| <= 3 min(upper - y_k, y_k - lower)`` (at the two end knots
+  only the side that has a segment counts). A knot on a limit gets a zero tangent, which is also
+  necessary: a nonzero one leaves the range on one side of the knot.
+- The tangents start as the natural spline's. Per joint, a segment that leaves the range has an
+  end tangent outside its bound (else the hull keeps it inside); those tangents are clamped to
+  their bounds, and the C2 conditions are solved again at the other knots with the clamped ones
+  fixed (a clamped spline between them). This repeats until no segment leaves the range: at most
+  ``K + 1`` rounds, since a clamped knot stays clamped and every round clamps another. Whether a
+  segment leaves the range is decided exactly, from its values at its ends and at the roots of
+  its derivative, so a segment that stays inside is never clamped for the hull's sake.
+- Knots the repair never touches keep C2 continuity; at a clamped knot the path is C1 (the second
+  derivative jumps there). A path that the natural spline keeps in range is exactly the natural
+  spline, so its timing is unchanged. Otherwise it is the piecewise cubic through the knots with
+  continuous tangents and the clamped ones that bends least (integral of ``|q''|^2``: its
+  stationarity conditions are the C2 conditions at the free knots and natural free ends).
+- Waypoints outside the range (by a rounding error of the planner, say) get a zero tangent: the
+  path then strays no further outside than they do.
+
+Only the joints whose natural spline leaves the range change, mostly next to the clamped knots
+(the change decays by about 0.27 per knot away from them). The limit forces the joint to slow
+down at such a knot (to rest at a knot on a limit) and the C2 neighbours catch up, so the path can
+deviate more or less from the straight segments between the knots than the natural spline did:
+on the near-limit cases of ``tests/test_timing.py`` with the segment midpoints as knots
+(``path_knots``), the largest per-joint deviation at equal ``s`` grows by up to 25% (0.104 to
+0.130 rad), and from 0.375 to 0.538 rad where wrist_roll sweeps its whole range between two
+waypoints on its two limits (without the midpoints it shrinks there, from 0.937 to 0.538 rad).
+A monotone (shape-preserving, e.g. PCHIP) spline would also keep the range, but it changes every
+path, also far from any limit, and is only C1 everywhere: on the HSR-like and random test paths
+it is up to 8% slower, and it follows the HSR-like paths' straight segments less closely
+(0.085 -> 0.116 rad on ``turn_around``).
+
+The path is timed by TOPP-RA's reachability analysis on a fixed grid of ``points_per_segment``
+intervals per segment: a backward pass computes the largest reachable path speed at every grid
+point, a forward pass takes the largest admissible path acceleration, and the trajectory starts and
+ends at rest.
 
 The path acceleration is constant on each grid interval, so ``sdot**2`` is linear there; the
 velocity and acceleration limits are imposed on the whole interval, not only at the grid points:
 both interval ends are constrained, with a margin equal to the exact bound on how far the
-(quadratic) joint velocity and acceleration of a cubic segment can bulge between them. The timed
-trajectory therefore never exceeds a limit at any time, whatever rate it is sampled at, and it
-converges to the time-optimal one as the grid is refined (at 100 points per segment, 0.04-0.4%
-longer than toppra's time-optimal parameterisation of the same path on HSR-like and random paths).
+(quadratic) joint velocity and acceleration of a cubic segment can bulge between them. Each
+interval's ends are evaluated on its own segment (one-sided at knots), so a second derivative that
+jumps at a clamped knot is bounded on both sides. The timed trajectory therefore never exceeds a
+limit at any time, whatever rate it is sampled at, and it converges to the time-optimal one as the
+grid is refined (at 100 points per segment, 0.04-0.4% longer than toppra's time-optimal
+parameterisation of the same path on HSR-like and random paths, up to 0.8% on paths with clamped
+knots, where toppra, which checks the grid points only, sees one side of the jump).
 
 A bound on the Cartesian speed of the palm at one waypoint (grasping on the move) caps the path
 speed at that knot; a bound of 0 stops the robot there (as two-step planning does between its two
@@ -56,22 +100,31 @@ the bulge) at the cost of sharper turns at the waypoints, i.e. slightly longer e
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class TimingLimits:
-    """Symmetric joint limits that the timed trajectory keeps. Build it with ``from_robot``."""
+    """Joint limits that the timed trajectory keeps: symmetric velocity and acceleration bounds,
+    and the position range. Build it with ``from_robot``."""
 
     velocity: Float[Array, " N"]
     """Largest joint speed [m/s or rad/s], positive."""
     acceleration: Float[Array, " N"]
     """Largest joint acceleration [m/s^2 or rad/s^2], positive."""
+    lower: Float[Array, " N"] | None = None
+    """Lowest joint position [m or rad], ``-inf`` for none; ``None``: the robot's
+    ``q_lower`` (resolved by ``time_parameterize``)."""
+    upper: Float[Array, " N"] | None = None
+    """Highest joint position [m or rad], ``inf`` for none; ``None``: the robot's ``q_upper``."""
 
     @classmethod
     def from_robot(cls, robot: Robot, scale: float = 1.0) -> TimingLimits:
         """The robot's planner limits (``robot.velocity_limit``, ``robot.acceleration_limit``),
-        times ``scale`` (e.g. 0.9 to leave headroom for tracking)."""
+        times ``scale`` (e.g. 0.9 to leave headroom for tracking), and its joint range
+        (``robot.q_lower``, ``robot.q_upper``, not scaled)."""
         if not scale > 0:
             raise ConfigurationError(f"limit scale must be positive; got {scale}")
         return cls(
             velocity=jnp.asarray(robot.velocity_limit) * scale,
             acceleration=jnp.asarray(robot.acceleration_limit) * scale,
+            lower=jnp.asarray(robot.q_lower),
+            upper=jnp.asarray(robot.q_upper),
         )
 
 
@@ -151,6 +204,104 @@ def _spline_one(waypoints: Array) -> Array:
     return jnp.stack([y[:-1], c1, 0.5 * m[:-1], (m[1:] - m[:-1]) / 6.0], axis=1)
 
 
+def _tangent_bounds(y: Array, lower: Array, upper: Array) -> tuple[Array, Array]:
+    """Range (K + 1, N) of knot tangents dq/ds that keep the Bernstein control points next to
+    each knot, ``y_k - m_k / 3`` (segment k - 1) and ``y_k + m_k / 3`` (segment k), within
+    [lower, upper]; it always holds 0 (a knot outside the range gets a zero tangent)."""
+    knot = jnp.arange(y.shape[0])[:, None]
+    has_next, has_prev = knot < y.shape[0] - 1, knot > 0
+    m_lo = jnp.maximum(
+        jnp.where(has_next, 3.0 * (lower - y), -jnp.inf),
+        jnp.where(has_prev, 3.0 * (y - upper), -jnp.inf),
+    )
+    m_hi = jnp.minimum(
+        jnp.where(has_next, 3.0 * (upper - y), jnp.inf),
+        jnp.where(has_prev, 3.0 * (y - lower), jnp.inf),
+    )
+    return jnp.minimum(m_lo, 0.0), jnp.maximum(m_hi, 0.0)
+
+
+def _c2_tangents(y: Array, fixed: Array, value: Array) -> Array:
+    """Knot tangents (K + 1, N) of the cubic spline through ``y`` (K + 1, N) that is C2 at every
+    knot but the ``fixed`` ones, where the tangent is ``value``; natural (zero second derivative)
+    at a free end. Rows: m[k-1] + 4 m[k] + m[k+1] = 3 (y[k+1] - y[k-1]) inside, 2 m[0] + m[1] =
+    3 (y[1] - y[0]) and m[K-1] + 2 m[K] = 3 (y[K] - y[K-1]) at the ends, m[k] = value[k] where
+    fixed. Strictly diagonally dominant, so the solve needs no pivoting."""
+    num_knots = y.shape[0]
+    knot = jnp.arange(num_knots)[:, None]
+    inside = (knot > 0) & (knot < num_knots - 1)
+    step = y[1:] - y[:-1]
+    zero = jnp.zeros_like(y[:1])
+    rhs = 3.0 * (jnp.concatenate([zero, step]) + jnp.concatenate([step, zero]))
+    free = ~fixed
+    ones = jnp.ones_like(y)
+    dl = jnp.where(free & (knot > 0), ones, 0.0)
+    du = jnp.where(free & (knot < num_knots - 1), ones, 0.0)
+    d = jnp.where(free, jnp.where(inside, 4.0, 2.0), 1.0) * ones
+    b = jnp.where(free, rhs, value)
+    # one system per joint: (N, K + 1) diagonals, (N, K + 1, 1) right-hand sides
+    m = jax.lax.linalg.tridiagonal_solve(dl.T, d.T, du.T, b.T[..., None])
+    return m[..., 0].T
+
+
+def _hermite(y: Array, m: Array) -> Array:
+    """Coefficients (K, 4, N) of the piecewise cubic through knots ``y`` (K + 1, N) with
+    tangents ``m`` (K + 1, N)."""
+    step = y[1:] - y[:-1]
+    c2 = 3.0 * step - 2.0 * m[:-1] - m[1:]
+    c3 = m[:-1] + m[1:] - 2.0 * step
+    return jnp.stack([y[:-1], m[:-1], c2, c3], axis=1)
+
+
+def _leaves_range(coef: Array, lower: Array, upper: Array) -> Array:
+    """Whether each segment (K, N) leaves [lower, upper] anywhere on r in [0, 1]: its values at
+    both ends and at the roots of dq/dr (clipped into [0, 1]; every point evaluated is on the
+    segment, so a root that rounding moves only moves where it looks)."""
+    c0, c1, c2, c3 = coef[:, 0], coef[:, 1], coef[:, 2], coef[:, 3]
+    # dq/dr = a r^2 + b r + c; the roots without cancellation: t = -(b + sign(b) sqrt(disc)) / 2
+    a, b, c = 3.0 * c3, 2.0 * c2, c1
+    sq = jnp.sqrt(jnp.maximum(b * b - 4.0 * a * c, 0.0))
+    t = -0.5 * (b + jnp.where(b >= 0, sq, -sq))
+    r1 = jnp.where(a != 0, t / jnp.where(a != 0, a, 1.0), 0.0)
+    r2 = jnp.where(t != 0, c / jnp.where(t != 0, t, 1.0), 0.0)
+    r = jnp.stack([jnp.zeros_like(c0), jnp.ones_like(c0), r1, r2])
+    r = jnp.clip(jnp.where(jnp.isfinite(r), r, 0.0), 0.0, 1.0)
+    q = c0 + r * (c1 + r * (c2 + r * c3))
+    return jnp.any((q < lower) | (q > upper), axis=0)
+
+
+def _bounded_spline_one(waypoints: Array, lower: Array, upper: Array) -> Array:
+    """Coefficients (K, 4, N) of the spline through (K + 1, N) waypoints that keeps each joint
+    within [lower, upper] (N,): the natural spline, with the tangents of the knots where it
+    would leave the range clamped (module docstring)."""
+    y = waypoints
+    lower, upper = lower.astype(y.dtype), upper.astype(y.dtype)
+    m_lo, m_hi = _tangent_bounds(y, lower, upper)
+
+    def to_clamp(fixed, m):
+        """Free knots whose tangent breaks its bound, next to a segment that leaves the range."""
+        bad = _leaves_range(_hermite(y, m), lower, upper)
+        no = jnp.zeros_like(bad[:1])
+        near_bad = jnp.concatenate([bad, no]) | jnp.concatenate([no, bad])
+        return ~fixed & near_bad & ((m < m_lo) | (m > m_hi))
+
+    def clamp(state):
+        fixed, value, m = state
+        new = to_clamp(fixed, m)
+        value = jnp.where(new, jnp.clip(m, m_lo, m_hi), value)
+        fixed = fixed | new
+        return fixed, value, _c2_tangents(y, fixed, value)
+
+    # A segment whose two tangents keep their bounds stays in the range (the hull argument), so
+    # each round clamps at least one more knot of every joint that still leaves the range, and a
+    # joint whose knots are all clamped keeps it: at most K + 1 rounds (NaN clamps nothing).
+    fixed = jnp.zeros(y.shape, dtype=bool)
+    value = jnp.zeros_like(y)
+    state = (fixed, value, _c2_tangents(y, fixed, value))
+    _, _, m = jax.lax.while_loop(lambda st: jnp.any(to_clamp(st[0], st[2])), clamp, state)
+    return _hermite(y, m)
+
+
 def _eval_segments(coef: Array, seg: Array, r: Array) -> tuple[Array, Array, Array]:
     """q, dq/ds, d2q/ds2 at local coordinates ``r`` of segments ``seg``."""
     c = coef[seg]
@@ -215,6 +366,26 @@ def natural_spline(waypoints: Float[ArrayLike, "*batch K+1 N"]) -> Spline:
     return _natural_spline(_check_waypoints(waypoints, None))
 
 
+@jax.jit
+def _bounded_spline(waypoints: Array, lower: Array, upper: Array) -> Spline:
+    return Spline(_over_batch(_bounded_spline_one, 2, 1, 1)(waypoints, lower, upper))
+
+
+def bounded_spline(
+    waypoints: Float[ArrayLike, "*batch K+1 N"],
+    lower: Float[ArrayLike, " N"],
+    upper: Float[ArrayLike, " N"],
+) -> Spline:
+    """The cubic spline through ``waypoints`` (knots at ``s = 0, 1, ..., K``) that keeps every
+    joint within [``lower``, ``upper``] at every ``s`` (``-inf``/``inf`` for an unbounded joint):
+    the natural spline if that keeps the range; else the tangents beside the segments that would
+    leave it are clamped (C1 there) and the others solved again for C2 (module docstring).
+    Waypoints outside the range are passed through with a zero tangent."""
+    waypoints = _check_waypoints(waypoints, None)
+    lower, upper = _check_range(lower, upper, waypoints.shape[-1])
+    return _bounded_spline(waypoints, lower, upper)
+
+
 def path_knots(
     waypoints: Float[ArrayLike, "*batch K+1 N"], knots_per_segment: int = PATH_KNOTS_PER_SEGMENT
 ) -> Float[Array, "*batch K*k+1 N"]:
@@ -247,16 +418,19 @@ def evaluate_spline(
 # --- time-optimal parameterisation ----------------------------------------------------------
 
 
-def _grid(coef: Array, n: int) -> tuple[Array, Array, Array]:
-    """dq/ds and d2q/ds2 at the M = K n + 1 grid points, and |d3q/ds3| on each of the M - 1
-    intervals."""
+def _grid(coef: Array, n: int) -> tuple[Array, Array, Array, Array, Array]:
+    """dq/ds and d2q/ds2 at the start and at the end of each of the M - 1 = K n grid intervals,
+    both from the interval's own segment (one-sided at the knots, where a clamped tangent makes
+    d2q/ds2 jump), and |d3q/ds3| on each interval."""
     num_segments = coef.shape[0]
-    i = np.arange(num_segments * n + 1)
-    seg = np.minimum(i // n, num_segments - 1)
-    r = (i - seg * n) / n
-    _, dq, ddq = _eval_segments(coef, jnp.asarray(seg), jnp.asarray(r, dtype=coef.dtype))
-    jerk = jnp.abs(6.0 * coef[:, 3])[jnp.asarray(np.arange(num_segments * n) // n)]
-    return dq, ddq, jerk
+    i = np.arange(num_segments * n)
+    seg = jnp.asarray(i // n)
+    r0 = jnp.asarray((i % n) / n, dtype=coef.dtype)
+    r1 = jnp.asarray((i % n + 1) / n, dtype=coef.dtype)
+    _, dq0, ddq0 = _eval_segments(coef, seg, r0)
+    _, dq1, ddq1 = _eval_segments(coef, seg, r1)
+    jerk = jnp.abs(6.0 * coef[:, 3])[seg]
+    return dq0, ddq0, dq1, ddq1, jerk
 
 
 def _palm_speed_cap(
@@ -289,8 +463,8 @@ def _time_one(
 ):
     """Time-optimal rest-to-rest scaling of the spline through one candidate's waypoints."""
     dtype = waypoints.dtype
-    coef = _spline_one(waypoints)
-    dq, ddq, jerk = _grid(coef, n)
+    coef = _bounded_spline_one(waypoints, limits.lower, limits.upper)
+    dq0, ddq0, dq1, ddq1, jerk = _grid(coef, n)
     delta = 1.0 / n
     two_delta = 2.0 * delta
     vlim = limits.velocity.astype(dtype)
@@ -298,7 +472,7 @@ def _time_one(
 
     # Velocity: on interval i, |dq_j(s)| <= max of its ends + |d3q_j| delta^2 / 8 (dq_j is
     # quadratic) and sdot^2 is linear, so bounding sdot^2 at both ends bounds the interval.
-    dq_bound = jnp.maximum(jnp.abs(dq[:-1]), jnp.abs(dq[1:])) + jerk * (delta**2 / 8.0)
+    dq_bound = jnp.maximum(jnp.abs(dq0), jnp.abs(dq1)) + jerk * (delta**2 / 8.0)
     x_interval = jnp.min(
         jnp.where(dq_bound > 0, vlim**2 / jnp.where(dq_bound > 0, dq_bound, 1.0) ** 2, jnp.inf),
         axis=-1,
@@ -317,8 +491,8 @@ def _time_one(
     # |g| <= a on the interval if |g| + gamma |u| <= a at both ends, gamma = 5/8 delta^2 |d3q|.
     # Each end e gives |(alpha_e +- gamma) u + beta_e x| <= a: rows |P u + Q x| <= a.
     gamma = (5.0 / 8.0) * delta**2 * jerk
-    alpha = jnp.concatenate([dq[:-1], dq[1:] + two_delta * ddq[1:]], axis=-1)
-    beta = jnp.concatenate([ddq[:-1], ddq[1:]], axis=-1)
+    alpha = jnp.concatenate([dq0, dq1 + two_delta * ddq1], axis=-1)
+    beta = jnp.concatenate([ddq0, ddq1], axis=-1)
     gamma = jnp.concatenate([gamma, gamma], axis=-1)
     p = jnp.concatenate([alpha + gamma, alpha - gamma], axis=-1)
     q = jnp.concatenate([beta, beta], axis=-1)
@@ -390,6 +564,35 @@ def _concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
 
+def _check_range(lower, upper, num_q: int) -> tuple[Array, Array]:
+    lower, upper = jnp.asarray(lower), jnp.asarray(upper)
+    for name, value in (("lower", lower), ("upper", upper)):
+        if value.shape != (num_q,):
+            raise ConfigurationError(
+                f"{name} joint limits must have shape ({num_q},); got {tuple(value.shape)}"
+            )
+    if _concrete(lower) and _concrete(upper):
+        lo, hi = np.asarray(lower), np.asarray(upper)
+        bad = np.flatnonzero(~(lo <= hi) | (lo == np.inf) | (hi == -np.inf))
+        if bad.size:
+            raise ConfigurationError(
+                "joint limits must be numbers (or -inf/inf) with lower <= upper; got lower "
+                f"{lo[bad]}, upper {hi[bad]} at joint indices {bad.tolist()}"
+            )
+    return lower, upper
+
+
+def _resolve_limits(limits: TimingLimits | None, robot: Robot) -> TimingLimits:
+    """``limits`` (default the robot's) with the robot's joint range where it has none, checked."""
+    limits = TimingLimits.from_robot(robot) if limits is None else limits
+    lower = robot.q_lower if limits.lower is None else limits.lower
+    upper = robot.q_upper if limits.upper is None else limits.upper
+    lower, upper = _check_range(lower, upper, robot.num_q)
+    limits = dataclasses.replace(limits, lower=lower, upper=upper)
+    _check_limits(limits, robot.num_q)
+    return limits
+
+
 def _check_limits(limits: TimingLimits, num_q: int) -> None:
     for name in ("velocity", "acceleration"):
         value = getattr(limits, name)
@@ -442,15 +645,19 @@ def time_parameterize(
     points_per_segment: int = 100,
     palm_frame: str = PALM_FRAME,
 ) -> TimedPath:
-    """Shortest rest-to-rest timing of the natural cubic spline through ``waypoints`` that keeps
-    every joint within ``limits`` at all times.
+    """Shortest rest-to-rest timing of the cubic spline through ``waypoints`` that keeps every
+    joint within ``limits`` at all times: within its position range (the path is
+    ``bounded_spline``, the natural spline unless that leaves the range) and within its velocity
+    and acceleration bounds.
 
     Args:
         robot: the robot (its planner limits are the default ``limits``; its kinematics give the
             palm speed for the grasp bound).
         waypoints: joint configurations to pass through, in ``robot.planning_joint_names`` order,
             with any leading batch shape (one candidate per batch entry).
-        limits: joint velocity and acceleration limits (default ``TimingLimits.from_robot``).
+        limits: joint velocity and acceleration limits and position range (default
+            ``TimingLimits.from_robot``; a range left ``None`` is the robot's ``q_lower`` and
+            ``q_upper``).
         grasp_index: waypoint (knot) at which the palm speed is bounded, per candidate or shared;
             ``None`` for no bound.
         grasp_speed: the bound on the linear speed of ``palm_frame`` at ``grasp_index`` [m/s];
@@ -462,8 +669,7 @@ def time_parameterize(
     waypoints = _check_waypoints(waypoints, robot.num_q)
     num_knots = waypoints.shape[-2]
     batch = waypoints.shape[:-2]
-    limits = TimingLimits.from_robot(robot) if limits is None else limits
-    _check_limits(limits, robot.num_q)
+    limits = _resolve_limits(limits, robot)
     if not isinstance(points_per_segment, int | np.integer) or points_per_segment < 2:
         raise ConfigurationError(
             f"points_per_segment must be an integer >= 2; got {points_per_segment!r}"
@@ -506,9 +712,12 @@ def _evaluate_one(coef, sdot, sddot, t_grid, duration, t, n: int):
     tau = jnp.clip(t - t_grid[i], 0.0, t_grid[i + 1] - t_grid[i])
     u = sddot[i]
     sd = jnp.maximum(sdot[i] + u * tau, 0.0)
-    s_start = i.astype(coef.dtype) / n
-    s = jnp.clip(s_start + 0.5 * (sdot[i] + sd) * tau, s_start, s_start + 1.0 / n)
-    q, dq, ddq = _eval_one(coef, s)
+    # on the interval's own segment, so that the end of an interval at a knot (where d2q/ds2
+    # may jump) is evaluated on the side that the interval's constraints bounded
+    seg = i // n
+    r_start = (i - seg * n).astype(coef.dtype) / n
+    r = jnp.clip(r_start + 0.5 * (sdot[i] + sd) * tau, r_start, r_start + 1.0 / n)
+    q, dq, ddq = _eval_segments(coef, seg, r)
     moving = (t <= duration)[..., None]
     qd = jnp.where(moving, dq * sd[..., None], 0.0)
     qdd = jnp.where(moving, dq * u[..., None] + ddq * (sd**2)[..., None], 0.0)

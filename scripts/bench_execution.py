@@ -15,6 +15,14 @@ goal: at most 0.70; the paper: 20.15 s / 26.96 s = 0.75). Results are saved afte
 
     python scripts/bench_execution.py --tasks 100                       # this CPU (slow)
     python scripts/bench_execution.py --tasks 100 --seeds 64 --task-batch 25 --device gpu
+    python scripts/bench_execution.py --generator varied --tasks 200 --check \
+        --out results/bench_execution_varied.json                         # the grasp issue's
+
+``--generator varied`` draws the harder tasks (``jaxplan.scenarios.varied_scene``: robot start,
+table and shelf poses, pick object and rack varied; unsolvable draws rejected at generation);
+``--check`` re-checks every plan called a success with ``tests/independent_check.py`` (a checker
+that shares no code with jaxplan: pose, limits, grasp, place, tilt and contacts along the executed
+trajectory) and counts the false successes; the summary reports per pick object and per rack.
 """
 
 from __future__ import annotations
@@ -27,11 +35,12 @@ import time
 from pathlib import Path
 
 import jax
+import numpy as np
 
+from jaxplan import MODES, PlanConfig, plan_many
 from jaxplan.execution import motion_times
-from jaxplan.planner import MODES, PlanConfig, plan_many
 from jaxplan.results import run_metadata, write_json_atomic
-from jaxplan.scenarios import random_scene
+from jaxplan.scenarios import random_scene, varied_task
 
 PAPER_RATIO = 20.15 / 26.96
 GOAL_RATIO = 0.70
@@ -53,6 +62,14 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--out", type=Path, default=None, help="default results/bench_execution.json"
     )
     parser.add_argument("--resume", action="store_true", help="keep the tasks already in --out")
+    parser.add_argument(
+        "--generator", choices=("random", "varied"), default="random",
+        help="random_scene (the benchmark so far) or varied_scene (the harder tasks)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--check", action="store_true",
+        help="re-check every success with the independent checker (tests/independent_check.py)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     for name in ("tasks", "seeds", "task_batch", "candidates"):
         if getattr(args, name) < 1:
@@ -79,26 +96,45 @@ def unbounded_grasp_time(result, robot) -> float | None:
     return result.execution_time_s - float(ex.motion_time[0]) + float(unbounded)
 
 
+def independent_problems(result, scene) -> list[str] | None:
+    """The independent checker's problems with the returned plan's executed trajectory (None
+    when the plan is no success)."""
+    ex = result.best_execution
+    if ex is None:
+        return None
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from independent_check import check_plan
+
+    end = int(ex.release_tick[0]) + 1
+    q = np.asarray(ex.q_ref[0])[:end]
+    t = np.arange(end) / ex.rate
+    place_pos, _ = scene.site_pose(scene.place_target)
+    return check_plan(
+        scene.model, scene.qpos_start, scene.pick_object, place_pos, t, q,
+        t_grasp=float(ex.close_tick[0]) / ex.rate, t_release=float(ex.release_tick[0]) / ex.rate,
+    )  # fmt: skip
+
+
 def task_record(result, robot) -> dict:
     """What one plan's simulated candidates say."""
-    verdicts = result.simulated
-    executable = {s: v for s, v in verdicts.items() if v["executable"]}
+    verdicts = {s: result.verdicts[s] for s in result.simulated_seeds}
+    executable = {s: v for s, v in verdicts.items() if v.executable}
     low = result.lowest_cost
     low_v = verdicts.get(low) if low is not None else None
     return {
         "success": result.best is not None,
-        "verified": sum(bool(r.get("ok")) for r in result.verified.values()),
+        "verified": sum(v.ok for v in result.verifications if v is not None),
         "simulated": len(verdicts),
         "executable": len(executable),
         "execution_time_s": result.execution_time_s,
         "lowest_cost_seed": low,
-        "lowest_cost_executable": None if low_v is None else bool(low_v["executable"]),
-        "lowest_cost_execution_time_s": None if low_v is None else low_v["execution_time_s"],
+        "lowest_cost_executable": None if low_v is None else bool(low_v.executable),
+        "lowest_cost_execution_time_s": None if low_v is None else low_v.execution_time_s,
         "best_seed": result.best,
         "execution_time_unbounded_grasp_s": unbounded_grasp_time(result, robot),
         "planning_time_s": result.planning_time_s,
         "simulation_time_s": result.simulation_time_s,
-        "reasons": sorted({r.split(" ")[0] for v in verdicts.values() for r in v["reasons"]}),
+        "reasons": sorted({r.split(" ")[0] for v in verdicts.values() for r in v.reasons}),
     }
 
 
@@ -114,11 +150,26 @@ def _stats(values: list[float]) -> dict | None:
     }
 
 
+def _rate_by(tasks: dict[str, dict], mode: str, field: str) -> dict:
+    """Executable-plan rate (and false successes) per value of a task field."""
+    out: dict = {}
+    for t in tasks.values():
+        if mode not in t or field not in t:
+            continue
+        entry = out.setdefault(str(t[field]), {"tasks": 0, "executable": 0, "false_successes": 0})
+        entry["tasks"] += 1
+        entry["executable"] += bool(t[mode]["success"]) and not t[mode].get("independent_problems")
+        entry["false_successes"] += bool(t[mode]["success"] and t[mode].get("independent_problems"))
+    return out
+
+
 def summarise(tasks: dict[str, dict], modes: list[str]) -> dict:
     out: dict = {"tasks": len(tasks), "modes": {}}
     for mode in modes:
         rows = [t[mode] for t in tasks.values() if mode in t]
         ok = [r for r in rows if r["success"]]
+        checked = [r for r in ok if r.get("independent_problems") is not None]
+        false = [r for r in checked if r["independent_problems"]]
         gains = [
             r["lowest_cost_execution_time_s"] - r["execution_time_s"]
             for r in ok
@@ -135,6 +186,13 @@ def summarise(tasks: dict[str, dict], modes: list[str]) -> dict:
             ),
             "rescued_by_simulation": sum(r["lowest_cost_executable"] is False for r in ok),
             "fastest_over_lowest_cost_gain_s": _stats(gains),
+            "independently_checked": len(checked),
+            "false_successes": len(false),
+            "executable_and_checked_rate": (
+                (len(ok) - len(false)) / len(rows) if rows and len(checked) == len(ok) else None
+            ),
+            "by_pick_object": _rate_by(tasks, mode, "pick_object"),
+            "by_rack": _rate_by(tasks, mode, "rack"),
         }
     if {"one-step", "two-step"} <= set(modes):
         both = [
@@ -166,11 +224,22 @@ def summarise(tasks: dict[str, dict], modes: list[str]) -> dict:
     return out
 
 
+def _same_structure(scenes) -> list[list[int]]:
+    """Indices of the scenes grouped by what ``plan_many`` needs to share (the obstacle names
+    and count); in order."""
+    groups: dict = {}
+    for i, scene in enumerate(scenes):
+        groups.setdefault(scene.obstacles().names, []).append(i)
+    return list(groups.values())
+
+
 def main(argv=None) -> None:
     args = parse_args(argv)
     if args.device == "gpu" and jax.default_backend() != "gpu":
         sys.exit("--device gpu: JAX sees no GPU")
-    config = PlanConfig(simulate=True, simulate_candidates=args.candidates, backend=args.backend)
+    config = PlanConfig().replace(
+        simulate=True, simulate_candidates=args.candidates, backend=args.backend
+    )
     tasks: dict[str, dict] = {}
     if args.resume and args.out.is_file():
         tasks = json.loads(args.out.read_text()).get("tasks", {})
@@ -191,6 +260,8 @@ def main(argv=None) -> None:
                 "modes": args.modes,
                 "backend": args.backend,
                 "device": jax.default_backend(),
+                "generator": args.generator,
+                "independent_check": args.check,
             },
             "notes": [
                 "Per task and mode: the fastest executable candidate's simulated execution time "
@@ -214,11 +285,24 @@ def main(argv=None) -> None:
 
     for lo in range(0, len(todo), args.task_batch):
         chunk = todo[lo : lo + args.task_batch]
-        scenes = [random_scene(s) for s in chunk]
+        if args.generator == "varied":
+            drawn = [varied_task(s) for s in chunk]
+            scenes = [d.scene for d in drawn]
+            for s, d in zip(chunk, drawn, strict=True):
+                tasks.setdefault(str(s), {}).update(pick_object=d.scene.pick_object, rack=d.rack)
+        else:
+            scenes = [random_scene(s) for s in chunk]
         for mode in args.modes:
-            plans = plan_many(scenes, mode=mode, num_seeds=args.seeds, key=chunk[0], config=config)
-            for s, result in zip(chunk, plans, strict=True):
-                tasks.setdefault(str(s), {})[mode] = task_record(result, scenes[0].robot)
+            plans = []
+            for group in _same_structure(scenes):  # varied tasks differ in their obstacles
+                found = plan_many([scenes[i] for i in group], mode=mode, num_seeds=args.seeds,
+                                  key=chunk[0], config=config)  # fmt: skip
+                plans += list(zip(group, found, strict=True))
+            for i, result in sorted(plans, key=lambda x: x[0]):
+                record = task_record(result, scenes[0].robot)
+                if args.check:
+                    record["independent_problems"] = independent_problems(result, scenes[i])
+                tasks.setdefault(str(chunk[i]), {})[mode] = record
         save()
         done = len(todo[: lo + len(chunk)])
         print(f"{done}/{len(todo)} tasks ({time.perf_counter() - start:.0f} s)", file=sys.stderr)

@@ -1,8 +1,10 @@
-"""Time parameterisation: the spline against SciPy, durations against toppra's time-optimal
-parameterisation of the same path, limits at 1 kHz, the 100 Hz samples, batching, the grasp-speed
-bound and input errors."""
+"""Time parameterisation: the spline against SciPy, the joint range on waypoints at and near the
+limits, durations against toppra's time-optimal parameterisation of the same path, limits at
+1 kHz, the 100 Hz samples, batching, the grasp-speed bound and input errors."""
 
+import dataclasses
 import logging
+import math
 
 import jax
 import numpy as np
@@ -20,6 +22,31 @@ PICK = 2
 """Index of the pick waypoint in the HSR-like paths."""
 RANDOM_SEEDS = (0, 1, 2)
 NUM_WAYPOINTS = 5
+EXECUTION_KNOTS = timing.PATH_KNOTS_PER_SEGMENT
+"""Spline knots per planned segment of an execution (``jaxplan.execution``)."""
+NEAR_LIMIT_JOINTS = {
+    # a waypoint at a limit between two higher ones (the issue's arm_lift 1 mm below 0)
+    "lift_at_0_between_higher": {"arm_lift_joint": [0.3, 0.2, 0.0, 0.25, 0.4]},
+    # the issue's arm_roll 3.846 > 3.84
+    "roll_at_upper": {"arm_roll_joint": [1.0, 3.0, 3.84, 2.5, 2.0]},
+    # the issue's wrist_roll below -1.92 and above 3.67: from one end of the range to the other
+    "wrist_roll_both_ends": {"wrist_roll_joint": [0.0, -1.92, 3.67, 3.0, 1.0]},
+    # to the limit and back: the arm straight up and down again; the lift down to 0, staying
+    # there for a segment (the natural spline dips below 0 between the two: 1 cm with the
+    # midpoints as knots, 5 cm without), then up
+    "to_the_limit_and_back": {
+        "arm_flex_joint": [-1.5, -0.5, 0.0, -0.6, -1.5],
+        "arm_lift_joint": [0.3, 0.0, 0.0, 0.3, 0.35],
+    },
+    # near the limits but not on them
+    "near_limits": {
+        "arm_lift_joint": [0.25, 0.1, 0.002, 0.3, 0.5],
+        "arm_roll_joint": [2.0, 3.2, 3.83, 3.0, 2.0],
+        "wrist_roll_joint": [1.0, 3.0, 3.669, 2.0, -1.9],
+    },
+}
+"""Waypoints at or near joint limits, on which the natural spline leaves the joint range; the base
+and the arm flex move as well (the joints not named)."""
 
 
 def random_path(robot: jaxplan.Robot, seed: int) -> np.ndarray:
@@ -51,18 +78,92 @@ def limits(robot) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(robot.velocity_limit), np.asarray(robot.acceleration_limit)
 
 
-def toppra_duration(waypoints: np.ndarray, vlim: np.ndarray, alim: np.ndarray) -> float:
-    """toppra's time-optimal rest-to-rest duration of the same natural spline, 200 grid points
-    per segment."""
-    knots = np.arange(len(waypoints), dtype=float)
-    path = ta.SplineInterpolator(knots, waypoints, bc_type="natural")
+@pytest.fixture(scope="module")
+def joint_range(robot) -> tuple[np.ndarray, np.ndarray]:
+    return np.asarray(robot.q_lower), np.asarray(robot.q_upper)
+
+
+@pytest.fixture(scope="module")
+def near_limit(robot, joint_range) -> dict[str, np.ndarray]:
+    """``NEAR_LIMIT_JOINTS`` as (5, 8) waypoints; every waypoint is in the joint range."""
+    home = np.array([0.0, 0.0, 0.0, 0.2, -0.5, 0.0, -1.0, 0.0])
+    named = {}
+    for name, joints in NEAR_LIMIT_JOINTS.items():
+        w = np.tile(home, (5, 1))
+        w[:, 0] = [0.0, 0.05, 0.1, 0.15, 0.2]
+        w[:, 4] = [-0.3, -0.8, -1.2, -0.9, -0.6]
+        for joint, values in joints.items():
+            w[:, robot.planning_joint_names.index(joint)] = values
+        lower, upper = joint_range
+        assert np.all((w >= lower) & (w <= upper)), name
+        named[name] = w
+    return named
+
+
+@pytest.fixture(scope="module", params=[1, EXECUTION_KNOTS], ids=lambda k: f"{k}_knots")
+def near_limit_knots(request, near_limit) -> tuple[np.ndarray, int]:
+    """Spline knots through the near-limit waypoints as ``jaxplan.execution`` makes them
+    (``path_knots``), and the grid intervals per spline segment that it times them with."""
+    count = request.param
+    knots = np.asarray(timing.path_knots(np.stack(list(near_limit.values())), count))
+    return knots, max(2, math.ceil(100 / count))
+
+
+def range_violation(q: np.ndarray, joint_range) -> np.ndarray:
+    """How far each path (leading axis) leaves the joint range [m or rad]; <= 0 inside."""
+    lower, upper = joint_range
+    return np.maximum(lower - q, q - upper).reshape(len(q), -1).max(axis=1)
+
+
+def unbounded(robot) -> timing.TimingLimits:
+    """The robot's velocity and acceleration limits without a joint range: the timing of the
+    natural spline, as before the range was kept."""
+    inf = np.full(robot.num_q, np.inf)
+    return timing.TimingLimits(robot.velocity_limit, robot.acceleration_limit, -inf, inf)
+
+
+class HermitePath(ta.interpolator.AbstractGeometricPath):
+    """A toppra path: SciPy's piecewise cubic Hermite interpolant of knots and knot tangents."""
+
+    def __init__(self, knots: np.ndarray, tangents: np.ndarray):
+        s = np.arange(len(knots), dtype=float)
+        self._spline = scipy.interpolate.CubicHermiteSpline(s, knots, tangents)
+        self._dof, self._end = knots.shape[1], s[-1]
+
+    def __call__(self, path_positions, order=0):
+        return self._spline(path_positions, order)
+
+    @property
+    def dof(self) -> int:
+        return self._dof
+
+    @property
+    def path_interval(self) -> np.ndarray:
+        return np.array([0.0, self._end])
+
+
+def candidate(tree, index: int):
+    """Candidate ``index`` of a batched pytree (a spline, a timed path)."""
+    return jax.tree_util.tree_map(lambda x: x[index], tree)
+
+
+def spline_path(spline: timing.Spline, knots: np.ndarray) -> HermitePath:
+    """The toppra path of one candidate's spline, rebuilt from its knots and knot tangents."""
+    s = np.arange(len(knots), dtype=float)
+    return HermitePath(knots, np.asarray(timing.evaluate_spline(spline, s)[1]))
+
+
+def toppra_duration(path: HermitePath, vlim: np.ndarray, alim: np.ndarray) -> float:
+    """toppra's time-optimal rest-to-rest duration of the same path, 200 grid points per
+    segment."""
+    end = float(path.path_interval[1])
     instance = ta.algorithm.TOPPRA(
         [
             ta.constraint.JointVelocityConstraint(np.stack([-vlim, vlim], axis=1)),
             ta.constraint.JointAccelerationConstraint(np.stack([-alim, alim], axis=1)),
         ],
         path,
-        gridpoints=np.linspace(0.0, knots[-1], 200 * int(knots[-1]) + 1),
+        gridpoints=np.linspace(0.0, end, 200 * round(end) + 1),
         parametrizer="ParametrizeConstAccel",
     )
     trajectory = instance.compute_trajectory(0.0, 0.0)
@@ -107,13 +208,149 @@ def test_spline_is_scipys_natural_spline_through_the_waypoints_and_c2(batch):
         np.testing.assert_allclose((dq1 - dq0) / side, ddq0, atol=1e-4)
 
 
+# --- joint range ----------------------------------------------------------------------------
+
+
+def dense(num_segments: int, per_segment: int = 1000) -> np.ndarray:
+    """Path parameters: ``per_segment`` intervals per segment, the knots included."""
+    return np.linspace(0.0, num_segments, per_segment * num_segments + 1)
+
+
+def test_natural_spline_leaves_the_range_at_near_limit_waypoints(
+    robot, near_limit, near_limit_knots, joint_range
+):
+    """The defect that the bounded spline repairs: the natural spline (the path before the range
+    was kept) overshoots waypoints on or near a limit, and so does its timed trajectory."""
+    knots, n = near_limit_knots
+    s = dense(knots.shape[1] - 1)
+    q = np.asarray(timing.evaluate_spline(timing.natural_spline(knots), s)[0])
+    violation = range_violation(q, joint_range)
+    print(
+        "natural spline outside the range:", dict(zip(near_limit, violation.round(5), strict=True))
+    )
+    assert np.all(violation > 1e-4), violation
+    old = timing.time_parameterize(robot, knots, limits=unbounded(robot), points_per_segment=n)
+    q = np.asarray(timing.sample_trajectory(old, rate=1000.0).q)
+    assert np.all(range_violation(q, joint_range) > 1e-4)
+
+
+def test_bounded_spline_keeps_the_range_and_is_c1_through_the_knots(near_limit_knots, joint_range):
+    knots, _ = near_limit_knots
+    lower, upper = joint_range
+    spline = timing.bounded_spline(knots, lower, upper)
+    num_segments = knots.shape[1] - 1
+    s = dense(num_segments)
+    q, dq, ddq = (np.asarray(x) for x in timing.evaluate_spline(spline, s))
+    assert range_violation(q, joint_range).max() <= 1e-12
+    at_knots = np.arange(0, len(s), 1000)
+    np.testing.assert_allclose(q[:, at_knots], knots, atol=1e-12)
+
+    # a piecewise cubic through the knots with the knot tangents: SciPy's Hermite interpolant
+    tangents = dq[:, at_knots]
+    for path, w in enumerate(knots):
+        reference = scipy.interpolate.CubicHermiteSpline(
+            np.arange(num_segments + 1), w, tangents[path]
+        )
+        for order, values in enumerate((q, dq, ddq)):
+            np.testing.assert_allclose(values[path], reference(s, order), atol=1e-9)
+
+    # a knot inside the path that sits on a limit is passed at zero speed (else the path leaves
+    # the range on one side of it)
+    inner = knots[:, 1:-1]
+    on_limit = (inner == lower) | (inner == upper)
+    assert on_limit.any()
+    np.testing.assert_allclose(tangents[:, 1:-1][on_limit], 0.0, atol=1e-12)
+
+    # C1 at every knot, by one-sided finite differences from either side (h small: the second
+    # derivative beside a clamped knot reaches 34 rad per unit s squared)
+    h = 1e-7
+    knot_s = np.arange(1, num_segments, dtype=float)
+    q0, dq0, _ = (np.asarray(x) for x in timing.evaluate_spline(spline, knot_s))
+    for side in (h, -h):
+        q1 = np.asarray(timing.evaluate_spline(spline, knot_s + side)[0])
+        np.testing.assert_allclose((q1 - q0) / side, dq0, atol=1e-5)
+
+    # C2 except where a knot's tangent is clamped to its bound, 3 times the distance to the
+    # nearer limit (the Bernstein control points beside the knot then sit on the limit)
+    coef = np.asarray(spline.coefficients)
+    ddq_left = 2.0 * coef[:, :-1, 2] + 6.0 * coef[:, :-1, 3]  # segment k - 1 at r = 1
+    ddq_right = 2.0 * coef[:, 1:, 2]  # segment k at r = 0
+    jump = np.abs(ddq_right - ddq_left) > 1e-9
+    bound = 3.0 * np.minimum(upper - inner, inner - lower)
+    assert jump.any()
+    np.testing.assert_allclose(np.abs(tangents[:, 1:-1][jump]), bound[jump], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("knots_per_segment", [1, EXECUTION_KNOTS])
+def test_bounded_spline_is_the_natural_spline_where_that_keeps_the_range(
+    batch, joint_range, knots_per_segment
+):
+    knots = np.asarray(timing.path_knots(batch, knots_per_segment))
+    natural = timing.natural_spline(knots)
+    bounded = timing.bounded_spline(knots, *joint_range)
+    s = dense(knots.shape[1] - 1)
+    q = np.asarray(timing.evaluate_spline(natural, s)[0])
+    kept = range_violation(q, joint_range) <= 0.0
+    assert kept.any() and not kept.all(), kept  # both kinds among the test paths
+    np.testing.assert_allclose(
+        np.asarray(bounded.coefficients)[kept], np.asarray(natural.coefficients)[kept], atol=1e-12
+    )
+    q = np.asarray(timing.evaluate_spline(bounded, s)[0])
+    assert range_violation(q, joint_range).max() <= 1e-12
+
+
+def test_timed_near_limit_paths_keep_the_range_and_every_limit(
+    robot, near_limit, near_limit_knots, joint_range, limits
+):
+    knots, n = near_limit_knots
+    vlim, alim = limits
+    timed = timing.time_parameterize(robot, knots, points_per_segment=n)
+    assert np.all(np.asarray(timed.ok))
+    samples = timing.sample_trajectory(timed, rate=1000.0)
+    q, qd, qdd = (np.asarray(x) for x in (samples.q, samples.qd, samples.qdd))
+    assert range_violation(q, joint_range).max() <= 1e-9
+    assert np.abs(qd / vlim).max() <= 1.0 + 1e-9
+    assert np.abs(qdd / alim).max() <= 1.0 + 1e-9
+    # between the samples too
+    t = np.random.default_rng(1).uniform(0.0, 1.0, size=(len(knots), 20000))
+    q, qd, qdd = (
+        np.asarray(x)
+        for x in timing.evaluate_trajectory(timed, t * np.asarray(timed.duration)[:, None])
+    )
+    assert range_violation(q, joint_range).max() <= 1e-9
+    assert np.abs(qd / vlim).max() <= 1.0 + 1e-9
+    assert np.abs(qdd / alim).max() <= 1.0 + 1e-9
+    # through every knot, at the times of the knots' grid points
+    q = np.asarray(timing.evaluate_trajectory(timed, np.asarray(timed.t)[:, ::n])[0])
+    np.testing.assert_allclose(q, knots, atol=1e-9)
+
+    # time-optimal for its path, as toppra times it
+    ratios = {}
+    for path, name in enumerate(near_limit):
+        one = candidate(timed.spline, path)
+        ratios[name] = float(timed.duration[path]) / toppra_duration(
+            spline_path(one, knots[path]), vlim, alim
+        )
+    print("duration / toppra:", {k: round(v, 4) for k, v in ratios.items()})
+    assert all(0.99 <= ratio <= 1.10 for ratio in ratios.values()), ratios
+    old = timing.time_parameterize(robot, knots, limits=unbounded(robot), points_per_segment=n)
+    change = np.asarray(timed.duration) / np.asarray(old.duration)
+    print("duration / natural spline's:", dict(zip(near_limit, change.round(4), strict=True)))
+
+    # a TimingLimits without a range keeps the robot's
+    default_range = timing.TimingLimits(robot.velocity_limit, robot.acceleration_limit)
+    same = timing.time_parameterize(robot, knots, limits=default_range, points_per_segment=n)
+    np.testing.assert_array_equal(same.duration, timed.duration)
+
+
 # --- duration and limits --------------------------------------------------------------------
 
 
 def test_duration_within_10_percent_of_toppra(paths, timed, limits):
     ratios = {}
-    for name, duration in zip(paths, np.asarray(timed.duration), strict=True):
-        ratios[name] = duration / toppra_duration(paths[name], *limits)
+    for i, (name, duration) in enumerate(zip(paths, np.asarray(timed.duration), strict=True)):
+        one = candidate(timed.spline, i)
+        ratios[name] = duration / toppra_duration(spline_path(one, paths[name]), *limits)
     print("duration / toppra:", {k: round(float(v), 4) for k, v in ratios.items()})
     assert np.all(np.asarray(timed.ok))
     for name, ratio in ratios.items():
@@ -121,10 +358,11 @@ def test_duration_within_10_percent_of_toppra(paths, timed, limits):
         assert 0.99 <= ratio <= 1.10, f"{name}: {ratio:.4f}"
 
 
-def test_limits_hold_at_1khz_and_are_reached(batch, timed, limits):
+def test_limits_hold_at_1khz_and_are_reached(batch, timed, limits, joint_range):
     vlim, alim = limits
     samples = timing.sample_trajectory(timed, rate=1000.0)
     qd, qdd = np.asarray(samples.qd), np.asarray(samples.qdd)
+    assert range_violation(np.asarray(samples.q), joint_range).max() <= 1e-9
     assert np.abs(qd / vlim).max() <= 1.0 + 1e-9
     assert np.abs(qdd / alim).max() <= 1.0 + 1e-9
     # time-optimal: every trajectory runs at a limit somewhere
@@ -195,8 +433,11 @@ def test_batch_equals_single_candidates_and_numbers_do_not_recompile(robot, batc
         grasp_index=np.array([1, 2, 3, 2, 1]),
         grasp_speed=0.05,
     )
-    assert timing._time_parameterize_batch._cache_size() == compiled
     assert np.all(np.asarray(slower.duration) > np.asarray(timed.duration))
+    wider = dataclasses.replace(timing.TimingLimits.from_robot(robot), lower=robot.q_lower - 0.1)
+    for other in (wider, unbounded(robot)):  # a new joint range is a number too
+        timing.time_parameterize(robot, batch, limits=other)
+    assert timing._time_parameterize_batch._cache_size() == compiled
 
 
 # --- grasp on the move ----------------------------------------------------------------------
@@ -285,6 +526,26 @@ def test_bad_limits_raise_configuration_error(robot, bad):
     short = timing.TimingLimits(velocity[:7], np.asarray(robot.acceleration_limit))
     with pytest.raises(jaxplan.ConfigurationError, match=r"shape \(8,\); got \(7,\)"):
         timing.time_parameterize(robot, np.zeros((3, 8)), limits=short)
+
+
+@pytest.mark.parametrize(
+    ("lower", "upper", "message"),
+    [
+        (0.5, 0.4, r"lower <= upper; got lower \[0.5\], upper \[0.4\] at joint indices \[3\]"),
+        (np.nan, 0.4, r"lower <= upper; .* at joint indices \[3\]"),
+        (np.inf, np.inf, r"numbers \(or -inf/inf\) .* at joint indices \[3\]"),
+    ],
+)
+def test_bad_joint_range_raises_configuration_error(robot, lower, upper, message):
+    lo, hi = np.array(robot.q_lower), np.array(robot.q_upper)
+    lo[3], hi[3] = lower, upper
+    limits = dataclasses.replace(timing.TimingLimits.from_robot(robot), lower=lo, upper=hi)
+    with pytest.raises(jaxplan.ConfigurationError, match=message):
+        timing.time_parameterize(robot, np.zeros((3, 8)), limits=limits)
+    with pytest.raises(jaxplan.ConfigurationError, match=message):
+        timing.bounded_spline(np.zeros((3, 8)), lo, hi)
+    with pytest.raises(jaxplan.ConfigurationError, match=r"lower joint limits .* got \(7,\)"):
+        timing.bounded_spline(np.zeros((3, 8)), lo[:7], hi)
 
 
 def test_sampling_errors(robot, timed):
