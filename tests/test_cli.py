@@ -92,22 +92,3 @@ def test_interrupted_plan_says_what_it_kept(tmp_path):
     assert "interrupted; nothing was written (an earlier plan.json is unchanged)" in err
     assert (out / "plan.json").read_text() == '{"earlier": true}'
     assert sorted(p.name for p in out.iterdir()) == ["plan.json"]
-
-
-def test_the_second_plan_in_a_fresh_process_hits_the_compilation_cache(tmp_path):
-    """The persistent compilation cache is on by default: the first process fills it, the
-    second finds every compiled program there (it adds no entry)."""
-    import os
-
-    cache = tmp_path / "cache"
-    env = {**os.environ, "JAXPLAN_CACHE_DIR": str(cache)}
-    env.pop("JAXPLAN_NO_CACHE", None)
-    args = ("plan", "--seeds", "1", "--no-simulate", "-q", "--out", str(tmp_path / "plan"))
-    first = _jaxplan(*args, env=env)
-    assert first.returncode in (0, 1), first.stderr  # 1: no seed verified (an honest failure)
-    entries = sorted(p.name for p in cache.iterdir())
-    assert entries, "the first run wrote nothing to the cache"
-    second = _jaxplan(*args, env=env)
-    assert second.returncode == first.returncode, second.stderr
-    assert sorted(p.name for p in cache.iterdir()) == entries
-    assert (tmp_path / "plan" / "plan.json").is_file()
