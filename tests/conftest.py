@@ -1,17 +1,12 @@
 """Shared fixtures. Precision checks run in float64."""
 
-import atexit
 import os
-import shutil
-import tempfile
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-# a fresh persistent compilation cache per test session (plan() turns one on by default), shared
-# with the command-line processes the tests start: the suite measures a cold start, and leaves
-# the user's own cache alone
-if "JAXPLAN_CACHE_DIR" not in os.environ:
-    os.environ["JAXPLAN_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxplan-test-cache-")
-    atexit.register(shutil.rmtree, os.environ["JAXPLAN_CACHE_DIR"], ignore_errors=True)
+# no persistent compilation cache in the tests (plan() turns one on by default): every test
+# session compiles from scratch, in this process and in the command-line processes it starts,
+# and the user's own cache is left alone
+os.environ["JAXPLAN_NO_CACHE"] = "1"
 
 import jax
 
