@@ -348,7 +348,7 @@ def test_tilt_row_measures_the_carried_objects_tilt_against_mujoco(scene, robot)
         data.qpos[:] = scene.qpos_start
         data.qpos[adr] = np.asarray(jaxplan.joint_values(robot, jnp.asarray(q)))
         mujoco.mj_kinematics(scene.model, data)
-        tilt = np.degrees(np.arccos((data.xmat[palm].reshape(3, 3) @ up)[2]))
+        tilt = np.degrees(np.arccos(np.clip((data.xmat[palm].reshape(3, 3) @ up)[2], -1.0, 1.0)))
         excess = float(tilt_excess(robot, problem, jnp.asarray(q), 0))
         expected = max(np.cos(np.radians(15.0)) - np.cos(np.radians(tilt)), 0.0)
         assert excess == pytest.approx(expected, abs=1e-9), (roll, tilt)
