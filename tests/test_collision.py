@@ -388,9 +388,11 @@ def test_reference_clearances_and_solver_rows_are_one_kernel(scene, robot, carry
     for i in range(len(qs)):
         one = jax.tree_util.tree_map(lambda x, i=i: x[i], c)
         want = _rows_from_reference(one, scene.spheres, problem.spheres, margin)
-        np.testing.assert_allclose(rows[i], want, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(rows[i, :-1], want, rtol=1e-12, atol=1e-14)  # last: tilt
         assert smallest[i] == pytest.approx(float(one.minimum()), abs=1e-14)
-    active = int(np.sum(rows > 0))
+    if not carrying:  # the tilt row bounds only what is carried
+        assert np.all(rows[:, -1] == 0)
+    active = int(np.sum(rows[:, :-1] > 0))
     assert active > 40  # many rows in contact: the comparison has something to compare
     if carrying:  # and the carried pairs are there
         assert np.all(

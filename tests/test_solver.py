@@ -231,18 +231,23 @@ def _central_differences(robot, problem, q, c, step=1e-6):
 
 
 def _check_collision_jacobian(robot, full, q, c, budgets) -> None:
-    """Rows equal collision_rows_at; the Jacobian of the largest rows (of each budget of rows
-    and pairs) equals central differences of the rows, the other rows are zero."""
-    rows = np.asarray(collision_rows_at(robot, full, q, c))
+    """Rows equal collision_rows_at; the Jacobian of the largest collision rows (of each budget
+    of rows and pairs) and of the tilt row equals central differences of the rows, the other
+    collision rows' is zero."""
+    every_row = np.asarray(collision_rows_at(robot, full, q, c))
     auto = _central_differences(robot, full, q, c)
+    rows = every_row[:-1]  # the last row is the tilt bound's, always linearised
     for budget, pairs in budgets:
         problem = dataclasses.replace(full, jacobian_rows=budget, jacobian_pairs=pairs)
         r, jac = collision_rows_and_jacobian_at(robot, problem, q, c)
-        np.testing.assert_allclose(np.asarray(r), rows, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(r), every_row, atol=1e-12)
+        jac = np.asarray(jac)
+        np.testing.assert_allclose(jac[-1], auto[-1], atol=1e-6)
+        jac, collision_auto = jac[:-1], auto[:-1]
         top = np.argsort(-rows)[: min(budget, (rows > 0).sum())]
-        np.testing.assert_allclose(np.asarray(jac)[top], auto[top], atol=1e-6)
+        np.testing.assert_allclose(jac[top], collision_auto[top], atol=1e-6)
         rest = np.setdiff1d(np.arange(len(rows)), np.argsort(-rows)[:budget])
-        assert np.all(np.asarray(jac)[rest] == 0)
+        assert np.all(jac[rest] == 0)
 
 
 def _one_step_problem(scene):
