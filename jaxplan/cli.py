@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .batch import add_batch_command
 from .choices import AXES, BACKENDS, DEVICES, MODES
 from .errors import ConfigurationError, JaxplanError
 from .viewer import add_view_command
@@ -536,6 +537,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--ros", required=True, metavar="OUT_JSON", help="where to write the JointTrajectory"
     )
     export.set_defaults(func=_export, interrupted="nothing was written")
+    add_batch_command(sub, _command)
     add_view_command(sub, _command)
     return parser
 

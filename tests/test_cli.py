@@ -43,7 +43,7 @@ def test_help_imports_nothing_heavy():
     code = (
         "import sys, contextlib, io\n"
         "from jaxplan import cli\n"
-        "for command in ([], ['plan'], ['bench'], ['sweep'], ['render'], ['export'], ['experiment']):\n"
+        "for command in ([], ['plan'], ['bench'], ['sweep'], ['render'], ['export'], ['experiment'], ['batch'], ['view']):\n"
         "    out = io.StringIO()\n"
         "    with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):\n"
         "        cli.build_parser().parse_args([*command, '--help'])\n"
