@@ -613,7 +613,7 @@ def run_batch(
     out: str | os.PathLike,
     *,
     mode: str = "one-step",
-    num_seeds: int = 32,
+    num_seeds: int = 16,
     key: int = 0,
     batch_size: int = 16,
     config=None,
@@ -793,7 +793,7 @@ def add_batch_command(sub, command) -> Any:
         "--mode", default="one-step", choices=MODES, help="planning mode of tasks without one"
     )
     parser.add_argument(
-        "--seeds", type=int, default=32, metavar="N", help="seeds per plan of tasks without one"
+        "--seeds", type=int, default=16, metavar="N", help="seeds per plan of tasks without one"
     )
     parser.add_argument(
         "--seed", type=int, default=0, help="planner random seed (key) of tasks without one"

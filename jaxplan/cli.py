@@ -407,7 +407,7 @@ def build_parser() -> argparse.ArgumentParser:
     _scene_option(planp)
     planp.add_argument("--mode", default="one-step", choices=MODES, help="planning mode")
     planp.add_argument(
-        "--seeds", type=int, default=32, metavar="N", help="seeds optimised in parallel"
+        "--seeds", type=int, default=16, metavar="N", help="seeds optimised in parallel"
     )
     planp.add_argument("--seed", type=int, default=0, help="random seed of the seed generation")
     planp.add_argument("--out", default="results/plan", metavar="DIR", help="output folder")

@@ -8,9 +8,12 @@ of the palm and wrist, which must not enter the object.
 **Pick.** The palm's approach axis runs along a principal axis of the object and the fingers close
 across another; in the palm frame the object's centre sits midway between the pads, as deep
 along the approach as the palm's clearance allows: at the pads' centre when the object is shallow
-enough, else with the palm ``CLEARANCE`` off the object's near face. The open hand must stay
-``CLEARANCE`` above the plane of the object's bottom face (the support it stands on), which sends a
-top grasp of a low object deeper, and the object's width across the fingers must leave
+enough, else with the palm ``CLEARANCE`` off the object's near face. The open hand (its collision
+geoms and the planner's spheres of it, ``HandGeometry.with_envelope``) must stay ``CLEARANCE``
+above the plane of the object's bottom face (the support it stands on, and at the place the rack
+board): that sends a top grasp of a low object deeper and raises a side grasp's palm along its
+vertical x axis, the object's centre staying within the pads' span across; the object's width
+across the fingers must leave
 ``FINGER_CLEARANCE`` on each side of the open pads. A grasp whose object centre would lie beyond
 the pad tips, or that breaks either rule, is dropped. Two kinds:
 
@@ -46,7 +49,10 @@ import mujoco
 import numpy as np
 
 from .assets import hsr_xml
+from .collision import RobotSpheres, sphere_centres
 from .errors import FrameNotFoundError, SceneError
+from .kinematics import forward_kinematics
+from .scene import robot_from_model
 
 CLEARANCE = 0.01
 """Free space at the pick between the palm and wrist and the object's near face, and between the
@@ -122,6 +128,39 @@ class HandGeometry:
     """(3,) lower corner of the box bounding the whole hand with the fingers open [m]."""
     open_hi: np.ndarray
     """(3,) upper corner of that box [m]."""
+    envelope_center: np.ndarray | None = None
+    """(K, 3) centres of the planner's collision spheres of the hand (``RobotSpheres``'
+    ``hand_links``, the fingers as the planner holds them) in the palm frame [m]; None: the
+    rule sees the collision geoms only (``with_envelope`` adds them)."""
+    envelope_radius: np.ndarray | None = None
+    """(K,) their radii [m]."""
+
+    def with_envelope(self, robot, spheres, palm: str = "hand_palm_link") -> HandGeometry:
+        """This hand with the planner's sphere model of it (``envelope_center``): the support
+        rule then keeps the spheres, which enclose the collision geoms with some room, above
+        the object's bottom too, so that the pick and place poses leave the planner's margin
+        to the table and the rack board."""
+        if palm not in robot.body_names:
+            raise FrameNotFoundError("body", palm, robot.body_names)
+        pos, rot = (np.asarray(x) for x in forward_kinematics(robot, np.zeros(robot.num_q)))
+        b = robot.body_names.index(palm)
+        hand = np.asarray(spheres.in_hand)
+        centres = np.asarray(sphere_centres(spheres, pos, rot))[hand]
+        return dataclasses.replace(
+            self,
+            envelope_center=_read_only((centres - pos[b]) @ rot[b]),
+            envelope_radius=_read_only(np.asarray(spheres.radius, dtype=float)[hand]),
+        )
+
+    def lowest_point(self, up: np.ndarray) -> float:
+        """The lowest point of the open hand along the world's ``up`` given in the palm frame
+        (3,), relative to the palm origin [m]: its collision geoms' boxes and, when known, the
+        planner's spheres."""
+        corners = np.array(np.meshgrid(*zip(self.open_lo, self.open_hi, strict=True)))
+        low = float(np.min(up @ corners.reshape(3, -1)))
+        if self.envelope_center is not None:
+            low = min(low, float(np.min(self.envelope_center @ up - self.envelope_radius)))
+        return low
 
     @property
     def pad_center(self) -> float:
@@ -266,8 +305,11 @@ class HandGeometry:
 
 @functools.cache
 def default_hand() -> HandGeometry:
-    """The hand of the packaged HSR model (``jaxplan.hsr_xml()``), read once."""
-    return HandGeometry.from_model(mujoco.MjModel.from_xml_path(str(hsr_xml())))
+    """The hand of the packaged HSR model (``jaxplan.hsr_xml()``) with the planner's spheres of
+    it (``HandGeometry.with_envelope``), read once."""
+    model = mujoco.MjModel.from_xml_path(str(hsr_xml()))
+    robot = robot_from_model(model, model.qpos0)
+    return HandGeometry.from_model(model).with_envelope(robot, RobotSpheres.from_file(robot))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -355,8 +397,7 @@ def _fit(
     center = np.array([0.5 * (hand.pad_across[0] + hand.pad_across[1]), hand.pad_midline, 0.0])
     # the open hand's lowest point (world z) with the object's centre at palm-frame depth d is
     # low_at_zero - pick_rot[2, 2] * d: a downward approach lifts the hand as d grows
-    corners = np.array(np.meshgrid(*zip(hand.open_lo, hand.open_hi, strict=True))).reshape(3, -1)
-    low_at_zero = object_pos[2] - pick_rot[2] @ center + float(np.min(pick_rot[2] @ corners))
+    low_at_zero = object_pos[2] - pick_rot[2] @ center + hand.lowest_point(pick_rot[2])
     above = bottom + CLEARANCE  # the open hand must stay above this height
     depth = max(hand.pad_center, palm_face + CLEARANCE + extent[2])
     if pick_rot[2, 2] < -_TOL:
@@ -367,6 +408,19 @@ def _fit(
             f"palm {CLEARANCE} m off its near face, the hand {CLEARANCE} m above its bottom)"
         )
     lowest = low_at_zero - pick_rot[2, 2] * depth
+    if lowest < above - _TOL and abs(pick_rot[2, 0]) > _TOL:
+        # palm x has a vertical part (a side grasp): the hand rises along it, the object's
+        # centre moving across the pads' span, as far as the span allows
+        rise = (above - lowest) / abs(pick_rot[2, 0])
+        shifted = center[0] - np.sign(pick_rot[2, 0]) * rise
+        if not hand.pad_across[0] - _TOL <= shifted <= hand.pad_across[1] + _TOL:
+            return {}, (
+                f"the open hand would reach {above - lowest:.3f} m lower than {CLEARANCE} m "
+                "above the object's bottom, and rising that far would take the object's centre "
+                "out of the pads' span"
+            )
+        center[0] = shifted
+        lowest = above
     if lowest < above - _TOL:
         return {}, (
             f"the open hand would reach {above - lowest:.3f} m lower than {CLEARANCE} m above "

@@ -143,7 +143,7 @@ class Plan:
 def plan_many(
     scenes: list[Scene],
     mode: str = "one-step",
-    num_seeds: int = 32,
+    num_seeds: int = 16,
     key: int | jax.Array = 0,
     config: PlanConfig | None = None,
     mesh: Mesh | None = None,
@@ -192,7 +192,7 @@ def plan_many(
 def plan(
     scene: Scene,
     mode: str = "one-step",
-    num_seeds: int = 32,
+    num_seeds: int = 16,
     key: int | jax.Array = 0,
     config: PlanConfig | None = None,
     mesh: Mesh | None = None,
@@ -202,10 +202,7 @@ def plan(
     """Plan a pick-and-place for ``num_seeds`` seeds and return every seed's result (seeds
     sharded over ``mesh``, default every local device). ``task`` replaces the scene's own
     task (e.g. ``perception.perceived_task(scene)``: plan on what the robot sees, verify on the
-    truth). The default 32 seeds: with the tilt bound and the grasps of this revision, 16 seeds
-    no longer gave the default scene a plan in both modes and 32 did (the rollout fixture's
-    planning); the seed sweep that chose 16 before (``results/sweep_seeds_gpu``) predates
-    them. ``progress``: see ``plan_many``."""
+    truth). ``progress``: see ``plan_many``."""
     return plan_many(
         [scene], mode=mode, num_seeds=num_seeds, key=key, config=config, mesh=mesh,
         tasks=[task], progress=progress,

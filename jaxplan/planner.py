@@ -30,7 +30,7 @@ from .grasps import Grasp
 from .problem import PlanningProblem, build_problem
 from .progress import Progress, silent
 from .scene import Scene
-from .seeds import ik_restarts, interpolate_seeds, wrap_near
+from .seeds import ik_restarts, interpolate_seeds, translated, wrap_near
 from .sharding import map_sharded
 from .solver import SolverConfig, SolveResult, Status, solve_seeds
 from .task import Task, resolve_task
@@ -151,6 +151,12 @@ def _pairs(sols_a, sols_b, grasp_of_seed, rng, yaw0, nearest: int | None = 3):
     return a, b
 
 
+def _nearest(config: PlanConfig) -> int | None:
+    """``_pairs``' ``nearest`` for ``config.seeding.pairing``."""
+    pairing = choose("pairing", config.seeding.pairing, ("nearest", "random"))
+    return {"nearest": 3, "random": None}[pairing]
+
+
 @dataclasses.dataclass
 class Prepared:
     """One task's host-side preparation: problems, IK and seeds."""
@@ -253,24 +259,67 @@ def prepare(
     picks, pick_ok = ik_solutions(task, problems, config, "pick", rng)
     places, place_ok = ik_solutions(task, problems, config, "place", rng)
     places = [np.array(q) for q in places]
-    # seeds go to the grasps in proportion to how reachable both of their poses are
-    weight = np.minimum(pick_ok, place_ok).astype(float) + 1e-3
-    grasp_of_seed = rng.choice(len(task.grasps), size=num_seeds, p=weight / weight.sum())
-    first = min(num_seeds, len(task.grasps))
-    grasp_of_seed[:first] = np.argsort(-weight)[:first]
-    nearest = {"nearest": 3, "random": None}[
-        choose("pairing", config.seeding.pairing, ("nearest", "random"))
-    ]
-    q_pick, q_place = _pairs(picks, places, grasp_of_seed, rng, float(q0[2]), nearest)
+    grasp_of_seed = seed_grasps(pick_ok, place_ok, num_seeds, rng)
+    q_pick, q_place = _pairs(picks, places, grasp_of_seed, rng, float(q0[2]), _nearest(config))
     noise = np.asarray(config.seeding.noise)
     shape = config.problem
+    grasps = [task.grasps[g] for g in grasp_of_seed]
     if mode == "one-step":
         T, p = shape.num_waypoints, shape.pick_waypoint
-        seeds = interpolate_seeds(q0, [(p, q_pick), (T, q_place)], T, noise, rng)
+        anchors = pose_anchors(scene.robot, grasps, q_pick, q_place, p, T, shape.pre_poses)
+        seeds = interpolate_seeds(q0, anchors, T, noise, rng)
     else:
         T2 = shape.two_step_waypoints
-        seeds = interpolate_seeds(q0, [(T2, q_pick)], T2, noise, rng)
+        anchors = pose_anchors(scene.robot, grasps, q_pick, None, T2, None, shape.pre_poses)
+        seeds = interpolate_seeds(q0, anchors, T2, noise, rng)
     return Prepared(scene, task, mode, config, problems, grasp_of_seed, places, seeds, rng, start)
+
+
+def seed_grasps(
+    pick_ok: np.ndarray, place_ok: np.ndarray, num_seeds: int, rng: np.random.Generator
+) -> np.ndarray:
+    """The grasp of each seed: the grasps whose pick and place poses both have converged IK
+    solutions get the seeds, one each first (most solutions first), the rest in proportion to
+    their fewer solutions; a grasp with an unreachable pose gets none. When no grasp has both,
+    every grasp is tried in proportion to its solutions (the seeds then fail honestly)."""
+    both = np.minimum(pick_ok, place_ok).astype(float)
+    if not np.any(both > 0):
+        both = (np.asarray(pick_ok) + np.asarray(place_ok)).astype(float) + 1e-3
+    grasp_of_seed = rng.choice(len(both), size=num_seeds, p=both / both.sum())
+    usable = np.argsort(-both, kind="stable")[: int(np.count_nonzero(both))]
+    first = min(num_seeds, len(usable))
+    grasp_of_seed[:first] = usable[:first]
+    return grasp_of_seed
+
+
+def pose_anchors(
+    robot,
+    grasps: list[Grasp],
+    q_pick: np.ndarray | None,
+    q_place: np.ndarray | None,
+    pick: int | None,
+    place: int | None,
+    pre_poses: bool,
+) -> list[tuple[int, np.ndarray]]:
+    """The seed configurations at the pose waypoints (``pose_targets``' layout): the pick and
+    place IK solutions (S, N), each preceded by its pre-pose (the solution moved by the
+    pre-pose's translation, ``seeds.translated``)."""
+    anchors = []
+    if pick is not None:
+        if pre_poses and pick >= 2:
+            offset = np.stack([g.pre_pick_pos - g.pick_pos for g in grasps])
+            anchors.append((pick - 1, _translated_each(robot, q_pick, offset)))
+        anchors.append((pick, q_pick))
+    if place is not None:
+        if pre_poses and place - 1 > (pick or 0):
+            offset = np.stack([g.pre_place_pos - g.place_pos for g in grasps])
+            anchors.append((place - 1, _translated_each(robot, q_place, offset)))
+        anchors.append((place, q_place))
+    return anchors
+
+
+def _translated_each(robot, q: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    return np.stack([translated(robot, qi, o) for qi, o in zip(q, offsets, strict=True)])
 
 
 _SOLVED: set = set()
@@ -379,12 +428,11 @@ def place_candidates(
         g = int(p.grasp_of_seed[c])
         p.grasp_of_seed = np.full(num_seeds, g)
         q_mid = np.asarray(first.waypoints[c, -1])
-        places = p.places[g]
-        q_place = places[p.rng.integers(len(places), size=num_seeds)]
-        q_place[:, 2] = wrap_near(q_place[:, 2], np.full(num_seeds, q_mid[2]))
-        seeds.append(
-            interpolate_seeds(q_mid, [(T2, q_place)], T2, np.asarray(config.seeding.noise), p.rng)
-        )
+        _, q_place = _pairs({g: q_mid[None]}, p.places, np.full(num_seeds, g), p.rng, float(q_mid[2]),
+                            _nearest(config))  # fmt: skip
+        grasps = [p.task.grasps[g]] * num_seeds
+        anchors = pose_anchors(robot, grasps, None, q_place, None, T2, config.problem.pre_poses)
+        seeds.append(interpolate_seeds(q_mid, anchors, T2, np.asarray(config.seeding.noise), p.rng))
         place = dataclasses.replace(p.problems[g]["place"], q_start=jnp.asarray(q_mid))
         batches.append(select_problems([place], np.zeros(num_seeds, dtype=int)))
     seconds = solve_stacked(robot, batches, seeds, config.solver, mesh, progress)

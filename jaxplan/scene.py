@@ -180,9 +180,7 @@ def load_scene(
         raise SceneError(f"pick object {pick_object!r} has no free joint, so it cannot be picked")
 
     qpos_start = np.array(model.key(START_KEY).qpos if _has_key(model, START_KEY) else model.qpos0)
-    base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, PLANNING_JOINTS[0])
-    root = model.body(model.jnt_bodyid[base]).name
-    robot = Robot.from_model(model, root_body=root, qpos=qpos_start)
+    robot = robot_from_model(model, qpos_start)
     return Scene(
         path=path.resolve(),
         model=model,
@@ -192,6 +190,18 @@ def load_scene(
         place_target=place_target,
         qpos_start=qpos_start,
     )
+
+
+def robot_from_model(model: mujoco.MjModel, qpos: np.ndarray) -> Robot:
+    """The planning robot of a model (the robot alone or a scene that includes it): the
+    subtree of the body that carries the first planning joint, its other joints at ``qpos``."""
+    base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, PLANNING_JOINTS[0])
+    if base < 0:
+        raise FrameNotFoundError(
+            "planning joint", PLANNING_JOINTS[0], [model.joint(j).name for j in range(model.njnt)]
+        )
+    root = model.body(model.jnt_bodyid[base]).name
+    return Robot.from_model(model, root_body=root, qpos=qpos)
 
 
 def default_scene() -> Scene:

@@ -4,7 +4,11 @@ IK is the planner's own problem with one waypoint (``T = 1``): the pose equality
 limits and the collision rows at that configuration, the cost pulling towards the start. It is
 solved from random restarts that place the base around the target (facing it, at arm's length)
 with random arm joints (the planner solves all restarts of all grasps in one vmapped call). Trajectory seeds interpolate linearly
-from the start through a pick solution to a place solution, plus Gaussian noise.
+from the start through the pre-pick, pick, pre-place and place configurations, plus Gaussian
+noise off them. A pre-pose is its pose moved by a translation at the same orientation, so its
+configuration is the pose's IK solution with the base and the arm lift moved by that translation
+(``translated``): every pose equality of a seed holds from the start, and the solver works on
+the collisions and the tilt.
 """
 
 from __future__ import annotations
@@ -46,6 +50,24 @@ def ik_restarts(
     q[:, 0:2] = base
     q[:, 2] = wrap_near(heading, yaw_reference)
     return q
+
+
+BASE_X, BASE_Y, ARM_LIFT = "base_x", "base_y", "arm_lift_joint"
+"""The planning joints that translate the palm in the world without turning it: the omni
+base's x and y (world axes) and the arm lift (world z)."""
+
+
+def translated(robot: Robot, q: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """Configurations ``q`` (..., N) with the palm moved by the world translation ``offset``
+    (3,) [m] at the same orientation: the base takes the horizontal part, the arm lift the
+    vertical part (clipped to its limits, where the move is then not exact)."""
+    names = robot.planning_joint_names
+    x, y, lift = (names.index(n) for n in (BASE_X, BASE_Y, ARM_LIFT))
+    out = np.array(q, dtype=float, copy=True)
+    out[..., x] += offset[0]
+    out[..., y] += offset[1]
+    out[..., lift] = np.clip(out[..., lift] + offset[2], robot.q_lower[lift], robot.q_upper[lift])
+    return out
 
 
 def wrap_near(angle: np.ndarray, reference: float) -> np.ndarray:

@@ -247,6 +247,33 @@ def constrained_step(D: Array, U: Array, g: Array, idx: Array, e: Array, J: Arra
     return h_g - h_a @ nu
 
 
+def bounded_step(
+    D: Array, U: Array, g: Array, idx: Array, e: Array, J: Array, Q: Array, lower, upper
+) -> Array:
+    """``constrained_step`` that respects the joint limits: the coordinates its unbounded step
+    would take past a limit are held at that limit and the step is solved again for the others
+    (the pose equalities then hold to first order with the limited joints fixed, instead of
+    being broken by a projection afterwards). The held coordinates are eliminated exactly:
+    their rows and columns become the identity, their known motion ``b`` moves to the right-hand
+    sides (``g + H b`` and ``e + J b``)."""
+    delta = constrained_step(D, U, g, idx, e, J)
+    target = jnp.clip(Q + delta, lower, upper)
+    held = target != Q + delta
+    b = jnp.where(held, target - Q, 0.0)
+    free = (~held).astype(g.dtype)
+    hb = jnp.einsum("tij,tj->ti", D, b)
+    if U.shape[0]:
+        hb = hb.at[:-1].add(jnp.einsum("tij,tj->ti", U, b[1:]))
+        hb = hb.at[1:].add(jnp.einsum("tji,tj->ti", U, b[:-1]))
+    n = g.shape[1]
+    D_free = D * free[:, :, None] * free[:, None, :] + (1.0 - free)[:, :, None] * jnp.eye(n)
+    U_free = U * free[:-1, :, None] * free[1:, None, :]
+    e_free = e + jnp.einsum("prn,pn->pr", J, b[idx])
+    J_free = J * free[idx][:, None, :]
+    again = constrained_step(D_free, U_free, free * (g + hb), idx, e_free, J_free) + b
+    return jnp.where(jnp.any(held), again, delta)
+
+
 def _project(problem: PlanningProblem, Q: Array) -> Array:
     return jnp.clip(Q, problem.q_lower, problem.q_upper)
 
@@ -268,7 +295,7 @@ def _gauss_newton(robot, problem, Q, lam, config: SolverConfig):
         Q, (D, U, g, merit, e, J), damping = state
         diag = jnp.diagonal(D, axis1=1, axis2=2)
         damped = D + (damping * diag + 1e-9)[:, :, None] * jnp.eye(n)
-        delta = constrained_step(damped, U, g, idx, e, J)
+        delta = bounded_step(damped, U, g, idx, e, J, Q, problem.q_lower, problem.q_upper)
         Q_new = _project(problem, Q + delta)
         lin_new = linearise(Q_new)
         accept = lin_new[3] < merit

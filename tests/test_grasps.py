@@ -8,6 +8,9 @@ hand clear of the object and the table; with the pads moved in to the object's w
 touch it, and the contacts MuJoCo generates when they squeeze must span at least half a pad face.
 """
 
+import json
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -17,10 +20,12 @@ import jaxplan
 from jaxplan import grasps
 
 GROCERIES = ("juice_box", "cracker_box", "soup_can", "mustard_bottle")
-SHAPES = {"plate": (0.01, 0.04, 0.05), "tray": (0.04, 0.04, 0.015)}
+SHAPES = {"plate": (0.01, 0.04, 0.05), "tray": (0.04, 0.04, 0.02)}
 """Boxes standing on the table where the juice box stands: a thin plate (a side grasp along its
 thin axis covers half a pad, a top grasp across that axis all of it) and a low tray (no side grasp
-keeps the hand off the table; a top grasp goes deeper so that the pad tips stay above it)."""
+keeps the hand off the table; a top grasp goes deeper so that the pad tips stay above it). The
+tray is 4 cm tall: at 3 cm even the top grasp would take the planner's finger spheres, which
+reach 8 mm past the pads, within the clearance of the table, and no grasp is offered."""
 OBJECTS = GROCERIES + tuple(SHAPES)
 YAWS = (0.0, 0.6, np.pi / 2, 2.5)
 """Turns of each object about the vertical from its pose in the scene [rad]."""
@@ -441,3 +446,34 @@ def test_no_grasp_names_the_reasons(scene):
     assert "not away from the robot" in message
     with pytest.raises(jaxplan.FrameNotFoundError, match="hand_l_pad"):
         grasps.HandGeometry.from_model(scene["model"], pads=("left_pad", "hand_r_pad"))
+
+
+def test_the_planners_hand_spheres_stay_clear_of_the_support(scene):
+    """The hand's spheres in the palm frame (``HandGeometry.with_envelope``) are spheres.json's
+    hand spheres placed by MuJoCo's kinematics (fingers as the planner holds them: the robot's
+    auxiliary joints at their defaults), and at every grasp's pick pose each of them stays
+    ``CLEARANCE`` above the object's bottom: the planner's margin to the table holds at the
+    pick (and to the rack board at the place, the same pose of the hand to the object)."""
+    hand = grasps.default_hand()
+    model = mujoco.MjModel.from_xml_path(str(jaxplan.hsr_xml()))
+    data = mujoco.MjData(model)
+    robot = jaxplan.default_scene().robot
+    for name, value in zip(robot.aux_joint_names, np.asarray(robot.aux_default), strict=True):
+        data.qpos[model.jnt_qposadr[model.joint(name).id]] = value
+    mujoco.mj_kinematics(model, data)
+    palm = model.body("hand_palm_link").id
+    spec = json.loads((Path(jaxplan.hsr_xml()).parent / "spheres.json").read_text())
+    expected = [
+        data.xmat[palm].reshape(3, 3).T
+        @ (data.xpos[b] + data.xmat[b].reshape(3, 3) @ np.array(s["center"]) - data.xpos[palm])
+        for s in spec["spheres"]
+        if s["link"] in spec["hand_links"]
+        for b in [model.body(s["link"]).id]
+    ]
+    np.testing.assert_allclose(hand.envelope_center, np.array(expected), atol=1e-6)
+    for name, yaw in CASES:
+        pos, rot, half = object_pose(scene, name, yaw)
+        bottom = pos[2] - (np.abs(rot) @ half)[2]
+        for g in candidates(scene, name, yaw):
+            lowest = g.pick_pos[2] + g.pick_rot[2] @ hand.envelope_center.T - hand.envelope_radius
+            assert lowest.min() >= bottom + grasps.CLEARANCE - TOL, (name, yaw, g.label)

@@ -22,7 +22,7 @@ from jaxplan.solver import Status
 from jaxplan.task import resolve_task
 from jaxplan.verify import verify_trajectory
 
-SEEDS = 32  # enough for both modes to succeed on the default scene (as in tests/data/make_rollout_fixture.py)
+SEEDS = 8  # every seed converges on the default scene in both modes (8 of 8 at this revision)
 
 
 @pytest.fixture(scope="module")
