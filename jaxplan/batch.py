@@ -930,25 +930,11 @@ def batch_command(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m jaxplan.batch ARGS``: ``jaxplan batch ARGS`` on its own, with the command
-    line's error handling (what ``jaxplan batch`` runs once ``add_batch_command`` is part of
-    ``jaxplan.cli``)."""
-    import argparse
+    """``python -m jaxplan.batch ARGS``: ``jaxplan batch ARGS``, with the command line's error
+    handling (``jaxplan.cli.main``)."""
+    from .cli import main as cli_main  # cli imports this module at its top
 
-    from .cli import _command
-    from .errors import JaxplanError
-
-    parser = argparse.ArgumentParser(prog="jaxplan")
-    add_batch_command(parser.add_subparsers(dest="command", required=True), _command)
-    args = parser.parse_args(["batch", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return args.func(args)
-    except JaxplanError as err:
-        print(f"jaxplan: error: {err}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"\njaxplan: interrupted; {args.interrupted}", file=sys.stderr)
-        return 130
+    return cli_main(["batch", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":
