@@ -151,9 +151,9 @@ def plan_many(
     progress: Progress = silent,
 ) -> list[Plan]:
     """Plan several tasks (e.g. one scene with its object at different places) at once: the
-    seeds of all tasks are optimised in one compiled call. The tasks must share their
-    structure (the same robot, obstacle count and settings). Each ``Plan``'s planning time is
-    the time until the whole batch was done. The seeds are sharded over ``mesh`` (default:
+    seeds of all tasks are optimised together, one compiled call per problem structure (tasks
+    with the same obstacle count share one; all share the robot and settings). Each ``Plan``'s
+    planning time is the time until the whole batch was done. The seeds are sharded over ``mesh`` (default:
     every local device; see ``jaxplan.sharding``). ``tasks`` (one per scene, None for the
     scene's own) plans for a task modelled otherwise, e.g. ``perception.perceived_task``.
     ``progress(phase, message)`` is told each phase as it starts (``jaxplan.progress``)."""

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh
 
+from . import program_store
 from .choices import MODES
 from .collision import SphereSet, attach_object
 from .config import PlanConfig
@@ -34,6 +35,9 @@ from .seeds import ik_restarts, interpolate_seeds, translated, wrap_near
 from .sharding import map_sharded
 from .solver import SolverConfig, SolveResult, Status, solve_seeds
 from .task import Task, resolve_task
+
+_solve_seeds = program_store.stored(solve_seeds, "solver.solve_seeds")
+"""``solve_seeds`` through the program store: a new process loads the compiled solver."""
 
 
 def pose_targets(grasp: Grasp, pick: int | None, place: int | None, pre_poses: bool) -> list:
@@ -117,7 +121,7 @@ def ik_solutions(
         [probs[f"ik_{target}"] for probs in problems],
         np.repeat(np.arange(len(problems)), restarts),
     )
-    result = solve_seeds(
+    result = _solve_seeds(
         robot, batch, jnp.asarray(np.concatenate(starts))[:, None], config.seeding.ik_solver
     )
     q_all = np.asarray(result.waypoints[:, 0])
@@ -326,6 +330,16 @@ _SOLVED: set = set()
 """Structures (pytree, shapes, dtypes) solved before in this process: a new one compiles."""
 
 
+def _signature(tree, solver: SolverConfig) -> tuple:
+    """What a compiled solve depends on: the pytree structure (static fields included), the
+    leaves' shapes and dtypes, the solver settings' structure."""
+    return (
+        jax.tree_util.tree_structure(tree),
+        tuple((np.shape(x), str(np.result_type(x))) for x in jax.tree_util.tree_leaves(tree)),
+        jax.tree_util.tree_structure(solver),
+    )
+
+
 def solve_stacked(
     robot,
     batches: list,
@@ -334,20 +348,28 @@ def solve_stacked(
     mesh: Mesh | None,
     progress: Progress = silent,
 ) -> list[SolveResult]:
-    """One compiled call over the seeds of several tasks; results split back per task."""
-    try:
-        batch = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *batches)
-    except ValueError as err:
-        raise ConfigurationError(
-            "tasks planned together must have the same structure (obstacles, spheres, "
-            f"waypoints); plan them separately: {err}"
-        ) from err
+    """The seeds of several tasks solved together, one compiled call per problem structure
+    (tasks whose problems differ in shape, e.g. in their obstacle count, are solved in separate
+    calls); results split back per task, in order."""
+    groups: dict[tuple, list[int]] = {}
+    for i, b in enumerate(batches):
+        groups.setdefault(_signature(b, solver), []).append(i)
+    results: list = [None] * len(batches)
+    for members in groups.values():
+        found = _solve_group(
+            robot, [batches[i] for i in members], [seeds[i] for i in members], solver, mesh,
+            progress,
+        )  # fmt: skip
+        for i, r in zip(members, found, strict=True):
+            results[i] = r
+    return results
+
+
+def _solve_group(robot, batches, seeds, solver, mesh, progress) -> list[SolveResult]:
+    """One compiled call over tasks of one problem structure."""
+    batch = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *batches)
     count, steps = sum(len(s) for s in seeds), seeds[0].shape[1]
-    signature = (
-        jax.tree_util.tree_structure(batch),
-        tuple((x.shape, str(x.dtype)) for x in jax.tree_util.tree_leaves(batch)),
-        jax.tree_util.tree_structure(solver),
-    )
+    signature = _signature(batch, solver)
     if signature not in _SOLVED:
         progress(
             "compile",
@@ -356,7 +378,7 @@ def solve_stacked(
         )
     progress("solve", f"{count} seeds x {steps} waypoints")
     result = map_sharded(
-        solve_seeds, (robot,), (batch, jnp.asarray(np.concatenate(seeds))), mesh, (solver,)
+        _solve_seeds, (robot,), (batch, jnp.asarray(np.concatenate(seeds))), mesh, (solver,)
     )
     _SOLVED.add(signature)
     bounds = np.cumsum([0] + [len(s) for s in seeds])

@@ -224,15 +224,6 @@ def summarise(tasks: dict[str, dict], modes: list[str]) -> dict:
     return out
 
 
-def _same_structure(scenes) -> list[list[int]]:
-    """Indices of the scenes grouped by what ``plan_many`` needs to share (the obstacle names
-    and count); in order."""
-    groups: dict = {}
-    for i, scene in enumerate(scenes):
-        groups.setdefault(scene.obstacles().names, []).append(i)
-    return list(groups.values())
-
-
 def main(argv=None) -> None:
     args = parse_args(argv)
     if args.device == "gpu" and jax.default_backend() != "gpu":
@@ -293,12 +284,9 @@ def main(argv=None) -> None:
         else:
             scenes = [random_scene(s) for s in chunk]
         for mode in args.modes:
-            plans = []
-            for group in _same_structure(scenes):  # varied tasks differ in their obstacles
-                found = plan_many([scenes[i] for i in group], mode=mode, num_seeds=args.seeds,
-                                  key=chunk[0], config=config)  # fmt: skip
-                plans += list(zip(group, found, strict=True))
-            for i, result in sorted(plans, key=lambda x: x[0]):
+            # plan_many solves tasks of different problem structures in separate calls
+            found = plan_many(scenes, mode=mode, num_seeds=args.seeds, key=chunk[0], config=config)
+            for i, result in enumerate(found):
                 record = task_record(result, scenes[0].robot)
                 if args.check:
                     record["independent_problems"] = independent_problems(result, scenes[i])
