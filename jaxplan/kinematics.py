@@ -227,8 +227,8 @@ class Robot:
             coupling_in_ref=_frozen(in_ref),
             site_pos=f(np.array(model.site_pos[sites]).reshape(-1, 3)),
             site_rot=f(site_rot),
-            q_lower=f(np.array(q_lower)),
-            q_upper=f(np.array(q_upper)),
+            q_lower=f(_inward_float32(np.array(q_lower), up=True)),
+            q_upper=f(_inward_float32(np.array(q_upper), up=False)),
             velocity_limit=f(np.array([limits[n]["velocity"] for n in planning_joints])),
             acceleration_limit=f(np.array([limits[n]["acceleration"] for n in planning_joints])),
             aux_default=f(np.array([aux_values[n] for n in aux_names])),
@@ -327,6 +327,16 @@ def _batched(fn, native: bool = False):
         return jax.tree_util.tree_map(lambda x: x.reshape(*batch, *x.shape[1:]), flat)
 
     return wrapper
+
+
+def _inward_float32(limits: np.ndarray, up: bool) -> np.ndarray:
+    """Joint limits rounded to float32 toward the inside of the range (``up`` for lower
+    limits): a float32 configuration clipped to them stays inside the model's float64 range
+    (rounded to nearest, 3.67 becomes 3.6700000763, 7.6e-8 rad outside it)."""
+    rounded = limits.astype(np.float32)
+    outside = rounded < limits if up else rounded > limits
+    toward = np.float32(np.inf if up else -np.inf)
+    return np.where(outside, np.nextafter(rounded, toward), rounded).astype(np.float64)
 
 
 def _joint_value_list(robot: Robot, q: Array, aux: Array) -> list[Array]:

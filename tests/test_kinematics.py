@@ -215,3 +215,21 @@ def test_wrong_configuration_length_is_rejected(robot, shape):
 def test_wrong_aux_length_is_rejected(robot):
     with pytest.raises(jaxplan.ConfigurationError, match="aux must have 3 entries"):
         jaxplan.forward_kinematics(robot, np.zeros(8), np.zeros(2))
+
+
+def test_planner_limits_stay_inside_the_models_range_in_float32(scene, robot):
+    """A float32 configuration clipped to the planner's limits never leaves MuJoCo's float64
+    ``jnt_range`` (rounded to nearest, an upper limit of 3.67 would be 7.6e-8 rad outside)."""
+    model = scene.model
+    for i, name in enumerate(robot.planning_joint_names):
+        j = model.joint(name).id
+        if not model.jnt_limited[j]:
+            assert np.isinf(robot.q_lower[i]) and np.isinf(robot.q_upper[i])
+            continue
+        lo, hi = model.jnt_range[j]
+        for dtype in (np.float32, np.float64):
+            lower, upper = dtype(robot.q_lower[i]), dtype(robot.q_upper[i])
+            assert lo <= float(lower) <= lo + 1e-6, name
+            assert hi - 1e-6 <= float(upper) <= hi, name
+            clipped = np.clip(np.array([lo - 1.0, hi + 1.0], dtype), lower, upper)
+            assert lo <= float(clipped[0]) and float(clipped[1]) <= hi, name
