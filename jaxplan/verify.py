@@ -124,8 +124,14 @@ class _Checker:
             partner[self.place_support] = True
         return partner
 
-    def worst_disallowed(self, allowed_partner: np.ndarray) -> tuple[str, str, float] | None:
-        """The deepest contact of the current state that the rule does not allow."""
+    def worst_disallowed(
+        self, allowed_partner: np.ndarray, carrying: bool = False
+    ) -> tuple[str, str, float] | None:
+        """The deepest contact of the current state that the rule does not allow. An allowed
+        contact of the robot with the object, and while ``carrying`` any allowed contact of the
+        object (its supports at lift-off and set-down), is one no deeper than
+        ``PENETRATION_TOLERANCE``: a carried object pressed into the table is pushed through
+        the fingers or tips over, not lifted."""
         data, n = self.data, self.data.ncon
         if n == 0:
             return None
@@ -136,7 +142,8 @@ class _Checker:
         partner = np.where(obj[g1], g2, np.where(obj[g2], g1, -1))
         intended = (partner >= 0) & allowed_partner[np.maximum(partner, 0)]
         by_robot = robot[g1] | robot[g2]
-        intended &= ~by_robot | (dist >= -PENETRATION_TOLERANCE)
+        shallow = dist >= -PENETRATION_TOLERANCE
+        intended &= shallow if carrying else ~by_robot | shallow
         bad = np.flatnonzero((dist < 0) & involved & ~intended)
         if len(bad) == 0:
             return None
@@ -190,7 +197,7 @@ def verify_trajectory(
             check.set_state(joints[k], grasp.palm_T_object if allowed.carrying else None)
             if allowed.carrying and not tilted:
                 tilted = check.tilt_problem(grasp, tilt_limit_deg, f"on segment {seg}", problems)
-            contact = check.worst_disallowed(allowed_partner)
+            contact = check.worst_disallowed(allowed_partner, allowed.carrying)
             if contact is None:
                 continue
             if worst is None or contact[2] < worst[2]:
@@ -264,7 +271,7 @@ def verify_execution(
             if carrying and alpha == 0 and not tilted:
                 where = f"at {t:.2f} s (timed trajectory)"
                 tilted = check.tilt_problem(grasp, tilt_limit_deg, where, problems)
-            contact = check.worst_disallowed(partners[allowed])
+            contact = check.worst_disallowed(partners[allowed], carrying)
             if contact is not None:
                 break
         if contact is None:

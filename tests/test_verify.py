@@ -118,3 +118,23 @@ def test_a_timed_trajectory_past_a_joint_limit_is_rejected(task, scene, approach
     q_ref[20:30, 5] = np.asarray(scene.robot.q_upper)[5] + 0.005  # arm_roll 5 mrad past
     report = verify_execution(task, q_ref, 100.0, 10_000, 49, 0.0, 1e9, grasp)
     assert not report.ok and "leaves the limits of arm_roll_joint" in report.problems[0]
+
+
+@pytest.mark.parametrize("dip, rejected", [(0.001, False), (0.005, True)])
+def test_the_carried_object_pressed_into_its_support_is_rejected(
+    task, scene, approach, dip, rejected
+):
+    """Right after the grasp the palm goes down instead of up: the carried object may touch the
+    table it is lifted from, but pressed ``dip`` into it beyond ``PENETRATION_TOLERANCE`` it
+    would be pushed through the fingers or tip over (1 mm passes, 5 mm does not)."""
+    grasp, waypoints = approach
+    q_pick = waypoints[2]
+    q_down = _ik(scene.robot, q_pick, grasp.pick_pos - [0.0, 0.0, dip], grasp.pick_rot)
+    s = np.linspace(0.0, 1.0, 21)[:, None]
+    q_ref = (1 - s) * q_pick + s * q_down
+    report = verify_execution(task, q_ref, 100.0, 0, 20, 1e9, 1e9, grasp)
+    assert report.ok is not rejected, report.problems
+    if rejected:
+        contact = report.worst_contact
+        assert task.pick_object in contact[:2] and task.pick_support in contact[:2]
+        assert contact[2] < -PENETRATION_TOLERANCE
