@@ -23,15 +23,18 @@ the pad tips, or that breaks either rule, is dropped. Two kinds:
 - **top**: the approach straight down onto the object's top face, the fingers across either
   horizontal axis, either way round (palm +x one way or the other).
 
-Each grasp has a pre-grasp pose: the pick pose backed off ``PRE_PICK_DISTANCE`` along the approach.
+Each grasp has a pre-grasp pose, the pick pose backed off ``PRE_PICK_DISTANCE`` along the approach,
+and a post-grasp pose, the pick pose ``POST_PICK_LIFT`` higher (the object lifted straight off its
+support).
 
 **Place.** The object upright at the place target, with the same ``palm_T_object``; the hand moves
 into the rack along the target site's +x: a side grasp's palm approaches along it (palm +x up or
 down as at the pick), a top grasp's palm points down with its +x turned about the vertical as
 the robot-to-object direction turns into the rack direction. The pre-place pose is the place pose
 backed ``PRE_PLACE_DISTANCE`` out of the rack and ``PRE_PLACE_LIFT`` higher: the planner puts the
-pre-poses at the waypoints before the pick and the place, so the hand closes in on the object and
-the object enters the rack on short straight moves.
+pre-poses at the waypoints before the pick and the place and the post-grasp pose at the waypoint
+after the pick, so the hand closes in on the object, lifts it off, and the object enters the rack,
+on short straight moves.
 
 **Ranking.** ``Grasp.coverage`` is the fraction of a pad's contact face that overlaps the object's
 face across the fingers (both pads see the same overlap: the object is centred between them);
@@ -59,6 +62,13 @@ CLEARANCE = 0.01
 open hand and the plane of the object's bottom face [m]."""
 FINGER_CLEARANCE = 0.02
 """Smallest free space between an open pad and the object, on each side [m]."""
+MIN_CLEARANCE = 0.005
+"""The least of ``CLEARANCE``, taken for an object so deep that the palm must come closer to keep
+its centre inside the pads [m]."""
+PAD_TIP_MARGIN = 0.003
+"""The object's centre sits at least this far inside the pad tips along the approach [m]: the
+palm reaches its pose within the solver's 1 mm, and a centre at the very tips would leave the
+grasp on the edge of the pads."""
 MIN_APPROACH_ALIGNMENT = 0.3
 """A side grasp's approach must have at least this cosine with the robot-to-object direction."""
 PRE_PICK_DISTANCE = 0.12
@@ -68,6 +78,10 @@ PRE_PLACE_DISTANCE = 0.10
 """The pre-place pose: the place pose backed off this far out of the rack [m] ..."""
 PRE_PLACE_LIFT = 0.04
 """... and this much higher, so the carried object enters the rack above its board [m]."""
+POST_PICK_LIFT = 0.03
+"""The post-grasp pose: the pick pose this much higher [m], so the object is lifted straight off
+its support before it is carried anywhere (a carried object dragged or tipped over the table
+presses into it)."""
 KINDS = ("side", "top")
 """Grasp kinds, in the order that breaks ties of the ranking."""
 
@@ -330,6 +344,9 @@ class Grasp:
     """Palm position of the pre-grasp pose (orientation ``pick_rot``) [m]."""
     pre_place_pos: np.ndarray
     """Palm position of the pre-place pose (orientation ``place_rot``) [m]."""
+    post_pick_pos: np.ndarray
+    """Palm position of the post-grasp pose, the object lifted straight up off its support
+    (orientation ``pick_rot``) [m]."""
     label: str
     """In words: the kind, the object's face the palm comes from, the object axis the fingers
     close across, and which way the palm's +x points."""
@@ -398,15 +415,28 @@ def _fit(
     # the open hand's lowest point (world z) with the object's centre at palm-frame depth d is
     # low_at_zero - pick_rot[2, 2] * d: a downward approach lifts the hand as d grows
     low_at_zero = object_pos[2] - pick_rot[2] @ center + hand.lowest_point(pick_rot[2])
-    above = bottom + CLEARANCE  # the open hand must stay above this height
-    depth = max(hand.pad_center, palm_face + CLEARANCE + extent[2])
-    if pick_rot[2, 2] < -_TOL:
-        depth = max(depth, (above - low_at_zero) / -pick_rot[2, 2])
-    if depth > hand.pad_depth[1] + _TOL:
-        return {}, (
-            f"its centre would sit {depth - hand.pad_depth[1]:.3f} m beyond the pad tips (the "
-            f"palm {CLEARANCE} m off its near face, the hand {CLEARANCE} m above its bottom)"
-        )
+
+    def depth_for(clearance: float) -> float:
+        """The object centre's depth in the hand with ``clearance`` between the palm and the
+        near face and between the open hand and the bottom's plane."""
+        depth = max(hand.pad_center, palm_face + clearance + extent[2])
+        if pick_rot[2, 2] < -_TOL:
+            depth = max(depth, (bottom + clearance - low_at_zero) / -pick_rot[2, 2])
+        return depth
+
+    deepest = hand.pad_depth[1] - PAD_TIP_MARGIN
+    clearance, depth = CLEARANCE, depth_for(CLEARANCE)
+    if depth > deepest + _TOL:
+        # a deep object: the palm closer to it (down to MIN_CLEARANCE) keeps its centre inside
+        # the pads
+        if depth_for(MIN_CLEARANCE) > deepest + _TOL:
+            return {}, (
+                f"its centre would sit {depth_for(MIN_CLEARANCE):.3f} m along the approach, "
+                f"beyond {deepest:.3f} m ({PAD_TIP_MARGIN} m inside the pad tips; the palm "
+                f"{MIN_CLEARANCE} m off its near face, the hand {MIN_CLEARANCE} m above its bottom)"
+            )
+        clearance, depth = MIN_CLEARANCE, deepest
+    above = bottom + clearance  # the open hand must stay above this height
     lowest = low_at_zero - pick_rot[2, 2] * depth
     if lowest < above - _TOL and abs(pick_rot[2, 0]) > _TOL:
         # palm x has a vertical part (a side grasp): the hand rises along it, the object's
@@ -415,7 +445,7 @@ def _fit(
         shifted = center[0] - np.sign(pick_rot[2, 0]) * rise
         if not hand.pad_across[0] - _TOL <= shifted <= hand.pad_across[1] + _TOL:
             return {}, (
-                f"the open hand would reach {above - lowest:.3f} m lower than {CLEARANCE} m "
+                f"the open hand would reach {above - lowest:.3f} m lower than {clearance} m "
                 "above the object's bottom, and rising that far would take the object's centre "
                 "out of the pads' span"
             )
@@ -423,7 +453,7 @@ def _fit(
         lowest = above
     if lowest < above - _TOL:
         return {}, (
-            f"the open hand would reach {above - lowest:.3f} m lower than {CLEARANCE} m above "
+            f"the open hand would reach {above - lowest:.3f} m lower than {clearance} m above "
             "the object's bottom"
         )
     center[2] = depth
@@ -531,6 +561,7 @@ def grasp_candidates(
                 palm_T_object=palm_T_obj,
                 pre_pick_pos=fit["pick_pos"] - PRE_PICK_DISTANCE * pick_rot[:, 2],
                 pre_place_pos=placed_pos - PRE_PLACE_DISTANCE * into + PRE_PLACE_LIFT * up,
+                post_pick_pos=fit["pick_pos"] + POST_PICK_LIFT * up,
                 label=label,
                 kind=kind,
                 coverage=fit["coverage"],

@@ -40,19 +40,34 @@ _solve_seeds = program_store.stored(solve_seeds, "solver.solve_seeds")
 """``solve_seeds`` through the program store: a new process loads the compiled solver."""
 
 
-def pose_targets(grasp: Grasp, pick: int | None, place: int | None, pre_poses: bool) -> list:
+def pose_targets(
+    grasp: Grasp, pick: int | None, place: int | None, pre_poses: bool, lift_at: int | None = None
+) -> list:
     """Palm pose equalities: the pick at waypoint ``pick`` and the place at ``place`` (either
-    may be None), each preceded by its pre-pose at the waypoint before when ``pre_poses``."""
+    may be None), each preceded by its pre-pose at the waypoint before when ``pre_poses``; and
+    the post-grasp pose (the object lifted off its support) at ``lift_at``."""
     targets = []
     if pick is not None:
         if pre_poses and pick >= 2:
             targets.append((pick - 1, grasp.pre_pick_pos, grasp.pick_rot))
         targets.append((pick, grasp.pick_pos, grasp.pick_rot))
+    if lift_at is not None:
+        targets.append((lift_at, grasp.post_pick_pos, grasp.pick_rot))
     if place is not None:
         if pre_poses and place - 1 > (pick or 0):
             targets.append((place - 1, grasp.pre_place_pos, grasp.place_rot))
         targets.append((place, grasp.place_pos, grasp.place_rot))
     return targets
+
+
+def lift_waypoints(shape) -> dict[str, int | None]:
+    """Where the post-grasp pose goes (``pre_poses`` on and a free waypoint between the pick and
+    the place's pre-pose): one-step right after the pick, the two-step place plan at its first
+    waypoint (it starts at the pick)."""
+    T, p, T2 = shape.num_waypoints, shape.pick_waypoint, shape.two_step_waypoints
+    one = p + 1 if shape.pre_poses and p + 1 < T - 1 else None
+    place = 1 if shape.pre_poses and 1 < T2 - 1 else None
+    return {"one-step": one, "place": place}
 
 
 def trajectory_problems(
@@ -69,6 +84,7 @@ def trajectory_problems(
     common = dict(interp_points=shape.interp_points, margin=shape.margin, weights=shape.weights)
     T, p, T2 = shape.num_waypoints, shape.pick_waypoint, shape.two_step_waypoints
     pre = shape.pre_poses
+    lift = lift_waypoints(shape)
     problems = {
         "ik_pick": build_problem(robot, spheres, obstacles, q_start, 1, [(1, grasp.pick_pos, grasp.pick_rot)],
                                  interp_points=0, margin=shape.margin, contacts=rules, pick_waypoint=1),
@@ -77,13 +93,13 @@ def trajectory_problems(
                                   pick_waypoint=0, place_waypoint=1, **tilt),
     }  # fmt: skip
     if mode == "one-step":
-        problems["one-step"] = build_problem(robot, spheres, obstacles, q_start, T, pose_targets(grasp, p, T, pre),
+        problems["one-step"] = build_problem(robot, spheres, obstacles, q_start, T, pose_targets(grasp, p, T, pre, lift["one-step"]),
                                              contacts=rules, pick_waypoint=p, place_waypoint=T, carried=carried,
                                              **tilt, **common)  # fmt: skip
     else:
         problems["pick"] = build_problem(robot, spheres, obstacles, q_start, T2, pose_targets(grasp, T2, None, pre),
                                          contacts=rules, pick_waypoint=T2, **common)  # fmt: skip
-        problems["place"] = build_problem(robot, spheres, obstacles, q_start, T2, pose_targets(grasp, None, T2, pre),
+        problems["place"] = build_problem(robot, spheres, obstacles, q_start, T2, pose_targets(grasp, None, T2, pre, lift["place"]),
                                           contacts=rules, carried=carried, pick_waypoint=0, place_waypoint=T2,
                                           **tilt, **common)  # fmt: skip
     return problems
@@ -270,7 +286,8 @@ def prepare(
     grasps = [task.grasps[g] for g in grasp_of_seed]
     if mode == "one-step":
         T, p = shape.num_waypoints, shape.pick_waypoint
-        anchors = pose_anchors(scene.robot, grasps, q_pick, q_place, p, T, shape.pre_poses)
+        anchors = pose_anchors(scene.robot, grasps, q_pick, q_place, p, T, shape.pre_poses,
+                               lift_waypoints(shape)["one-step"])  # fmt: skip
         seeds = interpolate_seeds(q0, anchors, T, noise, rng)
     else:
         T2 = shape.two_step_waypoints
@@ -304,16 +321,21 @@ def pose_anchors(
     pick: int | None,
     place: int | None,
     pre_poses: bool,
+    lift_at: int | None = None,
 ) -> list[tuple[int, np.ndarray]]:
     """The seed configurations at the pose waypoints (``pose_targets``' layout): the pick and
-    place IK solutions (S, N), each preceded by its pre-pose (the solution moved by the
-    pre-pose's translation, ``seeds.translated``)."""
+    place IK solutions (S, N), each preceded by its pre-pose, and the post-grasp pose at
+    ``lift_at`` (the solutions moved by the poses' translations, ``seeds.translated``; the
+    post-grasp pose from ``q_pick``, which for the two-step place plan is where it starts)."""
     anchors = []
     if pick is not None:
         if pre_poses and pick >= 2:
             offset = np.stack([g.pre_pick_pos - g.pick_pos for g in grasps])
             anchors.append((pick - 1, _translated_each(robot, q_pick, offset)))
         anchors.append((pick, q_pick))
+    if lift_at is not None:
+        offset = np.stack([g.post_pick_pos - g.pick_pos for g in grasps])
+        anchors.append((lift_at, _translated_each(robot, q_pick, offset)))
     if place is not None:
         if pre_poses and place - 1 > (pick or 0):
             offset = np.stack([g.pre_place_pos - g.place_pos for g in grasps])
@@ -453,7 +475,9 @@ def place_candidates(
         _, q_place = _pairs({g: q_mid[None]}, p.places, np.full(num_seeds, g), p.rng, float(q_mid[2]),
                             _nearest(config))  # fmt: skip
         grasps = [p.task.grasps[g]] * num_seeds
-        anchors = pose_anchors(robot, grasps, None, q_place, None, T2, config.problem.pre_poses)
+        anchors = pose_anchors(robot, grasps, np.broadcast_to(q_mid, q_place.shape), q_place,
+                               None, T2, config.problem.pre_poses,
+                               lift_waypoints(config.problem)["place"])  # fmt: skip
         seeds.append(interpolate_seeds(q_mid, anchors, T2, np.asarray(config.seeding.noise), p.rng))
         place = dataclasses.replace(p.problems[g]["place"], q_start=jnp.asarray(q_mid))
         batches.append(select_problems([place], np.zeros(num_seeds, dtype=int)))

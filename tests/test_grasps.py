@@ -240,14 +240,18 @@ def oracles(hand_parts, scene):
 @pytest.mark.parametrize(("name", "yaw"), CASES)
 def test_open_hand_clears_the_object_and_the_table(name, yaw, scene, oracles, open_slides):
     """(a) At each pick pose, the open hand is at least the clearance from the object and the
-    table, and the palm's distance to the object is the grasp's standoff."""
+    table (``MIN_CLEARANCE`` only where the object's centre sits at the deepest place inside
+    the pads), and the palm's distance to the object is the grasp's standoff."""
     oracle, (pos, rot, _) = oracles[name], object_pose(scene, name, yaw)
     found = candidates(scene, name, yaw)
+    deepest = grasps.default_hand().pad_depth[1] - grasps.PAD_TIP_MARGIN
     for g in found:
+        assert g.depth <= deepest + TOL, g.label
+        near = grasps.MIN_CLEARANCE if g.depth > deepest - TOL else grasps.CLEARANCE
         oracle.pose(g.pick_pos, g.pick_rot, open_slides, pos, rot)
         to_object, to_table = oracle.distances(), oracle.distances("table")
-        assert min(to_object.values()) >= grasps.CLEARANCE - TOL, (g.label, to_object)
-        assert min(to_table.values()) >= grasps.CLEARANCE - TOL, (g.label, to_table)
+        assert min(to_object.values()) >= near - TOL, (g.label, to_object)
+        assert min(to_table.values()) >= near - TOL, (g.label, to_table)
         palm = min(to_object["palm"], to_object["wrist_roll"])
         assert palm == pytest.approx(g.standoff, abs=TOL), g.label
     assert len({g.label for g in found}) == len(found)
@@ -442,7 +446,7 @@ def test_no_grasp_names_the_reasons(scene):
     with pytest.raises(jaxplan.SceneError) as caught:
         candidates(scene, "cracker_box", 0.0)
     message = str(caught.value)
-    assert "exceeds" in message and "beyond the pad tips" in message
+    assert "exceeds" in message and "inside the pad tips" in message
     assert "not away from the robot" in message
     with pytest.raises(jaxplan.FrameNotFoundError, match="hand_l_pad"):
         grasps.HandGeometry.from_model(scene["model"], pads=("left_pad", "hand_r_pad"))
@@ -452,7 +456,7 @@ def test_the_planners_hand_spheres_stay_clear_of_the_support(scene):
     """The hand's spheres in the palm frame (``HandGeometry.with_envelope``) are spheres.json's
     hand spheres placed by MuJoCo's kinematics (fingers as the planner holds them: the robot's
     auxiliary joints at their defaults), and at every grasp's pick pose each of them stays
-    ``CLEARANCE`` above the object's bottom: the planner's margin to the table holds at the
+    ``CLEARANCE`` (``MIN_CLEARANCE`` at the deepest grasps) above the object's bottom: the planner's margin to the table holds at the
     pick (and to the rack board at the place, the same pose of the hand to the object)."""
     hand = grasps.default_hand()
     model = mujoco.MjModel.from_xml_path(str(jaxplan.hsr_xml()))
@@ -471,9 +475,11 @@ def test_the_planners_hand_spheres_stay_clear_of_the_support(scene):
         for b in [model.body(s["link"]).id]
     ]
     np.testing.assert_allclose(hand.envelope_center, np.array(expected), atol=1e-6)
+    deepest = hand.pad_depth[1] - grasps.PAD_TIP_MARGIN
     for name, yaw in CASES:
         pos, rot, half = object_pose(scene, name, yaw)
         bottom = pos[2] - (np.abs(rot) @ half)[2]
         for g in candidates(scene, name, yaw):
+            near = grasps.MIN_CLEARANCE if g.depth > deepest - TOL else grasps.CLEARANCE
             lowest = g.pick_pos[2] + g.pick_rot[2] @ hand.envelope_center.T - hand.envelope_radius
-            assert lowest.min() >= bottom + grasps.CLEARANCE - TOL, (name, yaw, g.label)
+            assert lowest.min() >= bottom + near - TOL, (name, yaw, g.label)
