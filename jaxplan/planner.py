@@ -357,7 +357,7 @@ def _signature(tree, solver: SolverConfig) -> tuple:
     leaves' shapes and dtypes, the solver settings' structure."""
     return (
         jax.tree_util.tree_structure(tree),
-        tuple((np.shape(x), str(np.result_type(x))) for x in jax.tree_util.tree_leaves(tree)),
+        tuple((np.shape(x), str(jnp.result_type(x))) for x in jax.tree_util.tree_leaves(tree)),
         jax.tree_util.tree_structure(solver),
     )
 
