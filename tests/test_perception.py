@@ -10,7 +10,7 @@ from jaxplan import perception as P
 from jaxplan import sensing as S
 from jaxplan.collision import point_obstacle_distance
 from jaxplan.errors import ConfigurationError
-from jaxplan.grasps import CLEARANCE, default_hand
+from jaxplan.grasps import CLEARANCE, MIN_CLEARANCE, PAD_TIP_MARGIN, default_hand
 from jaxplan.scenarios import random_scene
 
 ACCURACY_SEEDS = (3, 17, 42)
@@ -292,9 +292,12 @@ def test_perceived_task_for_the_planner(scene, default_perception):
     hand = default_hand()
     for grasp in task.grasps:  # the perceived box's centre between the pads, the palm off it
         offset = grasp.pick_rot.T @ (obj.center - grasp.pick_pos)  # in the palm frame
-        assert hand.pad_depth[0] <= offset[2] <= hand.pad_depth[1]
+        deepest = hand.pad_depth[1] - PAD_TIP_MARGIN
+        assert hand.pad_depth[0] <= offset[2] <= deepest + 1e-9
         assert abs(offset[1]) < 1e-9  # midway between the pads
-        assert grasp.standoff >= CLEARANCE - 1e-9
+        # the palm the clearance off the box, closer only to keep a deep box inside the pads
+        near = MIN_CLEARANCE if offset[2] > deepest - 1e-9 else CLEARANCE
+        assert grasp.standoff >= near - 1e-9
         if grasp.kind == "side":  # approached from the robot's side
             assert grasp.pick_pos[0] < obj.center[0]
     # the carried spheres cover the perceived box's corners

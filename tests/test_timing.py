@@ -95,8 +95,11 @@ def near_limit(robot, joint_range) -> dict[str, np.ndarray]:
         for joint, values in joints.items():
             w[:, robot.planning_joint_names.index(joint)] = values
         lower, upper = joint_range
-        assert np.all((w >= lower) & (w <= upper)), name
-        named[name] = w
+        # the values are the model's limits; the planner's range is them rounded inward to
+        # float32 (a few 1e-8 rad inside): a waypoint at a limit sits on the planner's
+        clipped = np.clip(w, lower, upper)
+        assert np.max(np.abs(clipped - w)) < 1e-6, name
+        named[name] = clipped
     return named
 
 
