@@ -47,9 +47,14 @@ _LOADED: dict[str, tuple[Any, Any]] = {}
 
 
 def folder() -> Path | None:
-    """Where programs are stored, or None while the compilation cache is off."""
+    """Where programs are stored: ``programs`` in the compilation cache's folder (the one
+    configured in JAX itself, if any, as ``compile_cache.enable`` keeps it), or None while the
+    cache is off."""
     base = compile_cache.cache_dir()
-    return None if base is None else base / "programs"
+    if base is None:
+        return None
+    configured = jax.config.jax_compilation_cache_dir
+    return (Path(configured) if configured else base) / "programs"
 
 
 def stored(fn: Callable, name: str) -> Callable:

@@ -32,8 +32,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import jax
-
 import jaxplan
 from jaxplan import MODES, PlanConfig
 from jaxplan import plan as _plan
@@ -75,7 +73,6 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="scripts/bench_drake.py's results, compared task by task (with --task-batch 1)",
     )
     parser.add_argument("--child", nargs=2, metavar=("MODE", "SEEDS"), help=argparse.SUPPRESS)
-    parser.add_argument("--cache", default=None, help=argparse.SUPPRESS)
     return parser.parse_args(argv)
 
 
@@ -92,10 +89,8 @@ def outcome(result, wall_s: float) -> dict:
 
 
 def child(args) -> None:
-    """One cold plan in this fresh process; prints one JSON line."""
-    if args.cache:
-        jax.config.update("jax_compilation_cache_dir", args.cache)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+    """One cold plan in this fresh process (its caches as ``cold_run`` set them); prints one
+    JSON line."""
     mode, seeds = args.child[0], int(args.child[1])
     scene = jaxplan.default_scene()
     start = time.perf_counter()
@@ -104,11 +99,15 @@ def child(args) -> None:
 
 
 def cold_run(mode: str, seeds: int, cache: str | None) -> dict:
+    """A fresh process's first plan: without any cache (``JAXPLAN_NO_CACHE``), or with the
+    persistent compilation cache and the program store in ``cache``."""
     cmd = [sys.executable, __file__, "--child", mode, str(seeds)]
-    if cache:
-        cmd += ["--cache", cache]
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("JAXPLAN_NO_CACHE", "JAXPLAN_CACHE_DIR")
+    }
+    env.update({"JAXPLAN_CACHE_DIR": cache} if cache else {"JAXPLAN_NO_CACHE": "1"})
     start = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env)
     record = json.loads(proc.stdout.strip().splitlines()[-1])
     record["process_wall_s"] = time.perf_counter() - start  # interpreter start and imports too
     return record
