@@ -1,15 +1,16 @@
 """Compiled programs kept on disk, so that a new process neither traces nor compiles them again.
 
 JAX's persistent compilation cache (``compile_cache``) saves XLA's compilation, but a new
-process still traces a program to find its cache key, and for the solver the tracing is most
-of the first plan's time (about 40 s of a 55 s first plan on a 2-core CPU, measured with
-``jax.monitoring``'s trace and compile durations). ``stored(fn, name)`` keeps the compiled
+process still traces a program to find its cache key, and for the solver (its scalar forward
+kinematics traced under vmap and jacfwd) the tracing is most of a cached first plan's time.
+``scripts/bench_plan.py``'s cold runs measure what the store gives: the default scene's first
+plan in a fresh process with and without the cache. ``stored(fn, name)`` keeps the compiled
 executable itself (``jax.experimental.serialize_executable``) in ``<cache folder>/programs``,
 keyed by everything the program depends on: the function's name, the arguments' pytree
 structure (static fields included) and leaf shapes and dtypes, jaxplan's source, the JAX and
 jaxlib versions, the device and the CPU's instruction set, and the JAX settings that change a
 program (x64, matmul precision, ``XLA_FLAGS``). A later process with the same key loads it
-(about a second) instead of tracing and compiling (tens of seconds).
+instead of tracing and compiling it.
 
 Only single-device calls are stored (a call with arguments sharded over several devices runs
 ``fn`` as usual), and nothing is stored while the compilation cache is off
@@ -173,7 +174,7 @@ def _prepare_custom_calls() -> None:
     """Load what a program's library calls need before running one that was not lowered in
     this process: jaxlib binds LAPACK (the solver's linear solves on a CPU) only while lowering
     a linear-algebra operation, and a stored program calling unbound LAPACK crashes the process.
-    Lowering a small solve binds it (public API; about 50 ms)."""
+    Lowering a small solve binds it (public API)."""
     jax.jit(jnp.linalg.solve).lower(np.eye(2, dtype=np.float32), np.ones(2, dtype=np.float32))
 
 
