@@ -49,6 +49,10 @@ from .kinematics import Robot, _batched, _fk_one, angular_jacobian
 _GEOM = mujoco.mjtGeom
 
 
+FAR_AWAY = (1.0e3, 1.0e3, 1.0e3)
+"""Where padding obstacles sit [m] (they are inactive as well)."""
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class Obstacles:
@@ -94,6 +98,32 @@ class Obstacles:
         if name not in self.names:
             raise FrameNotFoundError("obstacle", name, self.names)
         return self.names.index(name)
+
+    def in_slots(self, slots: int) -> Obstacles:
+        """The obstacles as a compiled solver sees them: padded with inactive obstacles (far
+        away, never checked) to a multiple of ``slots``, and named by slot (``slot0``, ...).
+        Names and counts are part of a pytree's structure, so two scenes whose obstacles differ
+        in name or number would otherwise compile separate programs."""
+        if slots < 1:
+            raise ConfigurationError(f"obstacle_slots must be at least 1; got {slots}")
+        n = len(self)
+        total = max(slots, -(-n // slots) * slots)
+        pad = total - n
+
+        def padded(x, fill):
+            x = jnp.asarray(x)
+            return jnp.concatenate([x, jnp.broadcast_to(jnp.asarray(fill, x.dtype), (pad, *x.shape[1:]))])
+
+        return Obstacles(
+            names=tuple(f"slot{i}" for i in range(total)),
+            body_names=tuple(f"slot{i}" for i in range(total)),
+            center=padded(self.center, FAR_AWAY),
+            rot=padded(self.rot, jnp.eye(3)),
+            half=padded(self.half, 0.0),
+            radius=padded(self.radius, 0.0),
+            is_plane=padded(self.is_plane, False),
+            active=padded(self.active, False),
+        )
 
     def concatenate(self, other: Obstacles) -> Obstacles:
         """These obstacles followed by ``other`` (e.g. objects added to a scene)."""

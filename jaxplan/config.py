@@ -76,6 +76,10 @@ class ProblemConfig:
     carried_spheres: int = 16
     """The carried object's spheres are padded (repeated) to a multiple of this, so that
     objects of different shapes share one compiled problem."""
+    obstacle_slots: int = 8
+    """The scene's obstacles are padded (with inactive ones) to a multiple of this, so that
+    scenes with other obstacles (a perceived scene, another scene file) share one compiled
+    problem."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,6 +164,7 @@ _LATER = {
     "tilt_limit_deg",
     "grasps",
     "carried_spheres",
+    "obstacle_slots",
     "pairing",
 }
 """Flat names added after results were first recorded: a record holds them only where they

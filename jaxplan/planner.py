@@ -81,16 +81,18 @@ def trajectory_problems(
     carried = attach_object(task.object_spheres, grasp.palm_T_object)
     carried_up = np.asarray(grasp.pick_rot).T @ np.array([0.0, 0.0, 1.0])  # world up, palm frame
     tilt = dict(carried_up=carried_up, tilt_limit_deg=shape.tilt_limit_deg)
-    common = dict(interp_points=shape.interp_points, margin=shape.margin, weights=shape.weights)
+    slots = dict(obstacle_slots=shape.obstacle_slots)
+    common = dict(interp_points=shape.interp_points, margin=shape.margin, weights=shape.weights,
+                  **slots)  # fmt: skip
     T, p, T2 = shape.num_waypoints, shape.pick_waypoint, shape.two_step_waypoints
     pre = shape.pre_poses
     lift = lift_waypoints(shape)
     problems = {
         "ik_pick": build_problem(robot, spheres, obstacles, q_start, 1, [(1, grasp.pick_pos, grasp.pick_rot)],
-                                 interp_points=0, margin=shape.margin, contacts=rules, pick_waypoint=1),
+                                 interp_points=0, margin=shape.margin, contacts=rules, pick_waypoint=1, **slots),
         "ik_place": build_problem(robot, spheres, obstacles, q_start, 1, [(1, grasp.place_pos, grasp.place_rot)],
                                   interp_points=0, margin=shape.margin, contacts=rules, carried=carried,
-                                  pick_waypoint=0, place_waypoint=1, **tilt),
+                                  pick_waypoint=0, place_waypoint=1, **tilt, **slots),
     }  # fmt: skip
     if mode == "one-step":
         problems["one-step"] = build_problem(robot, spheres, obstacles, q_start, T, pose_targets(grasp, p, T, pre, lift["one-step"]),

@@ -139,6 +139,7 @@ def build_problem(
     palm_frame: str = "hand_palm_link",
     jacobian_rows: int = 16,
     jacobian_pairs: int = 32,
+    obstacle_slots: int | None = None,
 ) -> PlanningProblem:
     """Assemble a problem on the host.
 
@@ -162,6 +163,9 @@ def build_problem(
             step linearises; rows beyond them are still in the merit.
         jacobian_pairs: how many sphere-pair hinges of those rows (the largest) enter their
             Jacobian; the obstacle hinges of those rows always do.
+        obstacle_slots: pad the obstacles (inactive, unnamed: ``Obstacles.in_slots``) to a
+            multiple of this, so that scenes with other obstacles share compiled programs.
+            None: the scene's obstacles as they are.
     """
     frame_index(robot, palm_frame)
     if num_waypoints < 1:
@@ -200,6 +204,12 @@ def build_problem(
                 carried_active[c, names.index(contacts.pick_support)] = False
             if contacts is not None and allowed.place_support:
                 carried_active[c, names.index(contacts.place_support)] = False
+    if obstacle_slots is not None:
+        obstacles = obstacles.in_slots(obstacle_slots)
+        pad = ((0, 0), (0, len(obstacles) - robot_active.shape[1]))
+        robot_active, hand_active, carried_active = (
+            np.pad(m, pad) for m in (robot_active, hand_active, carried_active)
+        )
     model = sphere_model(spheres, robot, carried, palm_frame)
     weights = np.ones(robot.num_q) if weights is None else np.asarray(weights, dtype=np.float64)
     if weights.shape != (robot.num_q,) or np.any(weights <= 0):

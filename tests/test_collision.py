@@ -22,8 +22,10 @@ from jaxplan.collision import (
     clearances,
     collision_residual_one,
     collision_rows,
+    obstacles_from_entries,
     obstacles_from_model,
     robot_spheres,
+    rounded_box,
     sphere_model,
     sphere_pair_clearance,
 )
@@ -398,3 +400,33 @@ def test_reference_clearances_and_solver_rows_are_one_kernel(scene, robot, carry
         assert np.all(
             np.isfinite(np.asarray(c.object_robot)[..., ~np.asarray(scene.spheres.in_hand)])
         )
+
+
+def test_obstacles_in_slots_change_no_clearance_and_share_one_structure(scene, robot):
+    """Padding the obstacles (``obstacle_slots``) leaves every row and clearance as it is, and
+    problems of scenes whose obstacles differ in number and name get one pytree structure and
+    the same leaf shapes (so one compiled solver)."""
+    obstacles = scene.obstacles().without(scene.pick_object)
+    crate = obstacles_from_entries(
+        [rounded_box(np.full(3, 0.1), 0.0, [0.6, 0.4, 0.4], np.eye(3), "crate", "crate")]
+    )
+    more = obstacles.concatenate(crate)
+
+    def problem(obs, slots):
+        return build_problem(robot, scene.spheres, obs, scene.q_start, 1, [], interp_points=0,
+                             margin=0.05, obstacle_slots=slots)  # fmt: skip
+
+    plain, padded, padded_more = problem(obstacles, None), problem(obstacles, 8), problem(more, 8)
+    assert (len(obstacles), len(more)) == (18, 19)  # the default scene's, and one more
+    assert len(padded.obstacles) == len(padded_more.obstacles) == 24
+    structure = jax.tree_util.tree_structure
+    assert structure(problem(more, None)) != structure(plain)  # unpadded: a new program
+    assert structure(padded_more) == structure(padded)
+    shapes = [[np.shape(x) for x in jax.tree_util.tree_leaves(p)] for p in (padded, padded_more)]
+    assert shapes[0] == shapes[1]
+    qs = jnp.asarray(random_configurations(robot, 20, seed=3))
+    rows = jax.jit(jax.vmap(lambda p, q: (collision_rows_at(robot, p, q, 0),
+                                          min_clearance_at(robot, p, q, 0)),
+                            in_axes=(None, 0)))  # fmt: skip
+    for a, b in zip(rows(plain, qs), rows(padded, qs), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
