@@ -112,7 +112,9 @@ class Obstacles:
 
         def padded(x, fill):
             x = jnp.asarray(x)
-            return jnp.concatenate([x, jnp.broadcast_to(jnp.asarray(fill, x.dtype), (pad, *x.shape[1:]))])
+            return jnp.concatenate(
+                [x, jnp.broadcast_to(jnp.asarray(fill, x.dtype), (pad, *x.shape[1:]))]
+            )
 
         return Obstacles(
             names=tuple(f"slot{i}" for i in range(total)),
