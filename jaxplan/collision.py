@@ -44,7 +44,7 @@ from jaxtyping import Array, Bool, Float, Int
 from ._pytree import static_field as _static
 from .assets import hsr_spheres
 from .errors import ConfigurationError, FrameNotFoundError, SceneError
-from .kinematics import Robot, _batched, _fk_one, angular_jacobian
+from .kinematics import Robot, angular_jacobian, batched, fk_one
 
 _GEOM = mujoco.mjtGeom
 
@@ -651,7 +651,7 @@ def checked_distances(
     """Every clearance ``check`` checks at one configuration [m]; ``.minimum()`` is the
     smallest."""
     model = check.spheres
-    centres = sphere_centres(model, *_fk_one(robot, q, _aux(robot, aux)))
+    centres = sphere_centres(model, *fk_one(robot, q, _aux(robot, aux)))
     d, _, d_pair, _ = _distances(centres, model.radius, check.obstacles, centres, model.partner,
                                  model.radius)  # fmt: skip
     return CheckedDistances(
@@ -666,7 +666,7 @@ def _body_jacobians(robot: Robot, q: Array, aux: Array) -> tuple[Array, Array, A
     to body b moves with ``dp/dq = jv[b] + jw[b] x (p - pos[b])``."""
 
     def fk(x):
-        poses = _fk_one(robot, x, aux)
+        poses = fk_one(robot, x, aux)
         return poses, poses
 
     (dpos, drot), (pos, rot) = jax.jacfwd(fk, has_aux=True)(q)
@@ -695,7 +695,7 @@ def _collision_terms(robot, check, q, margin, aux, budgets):
         pos, rot, jv, jw = _body_jacobians(robot, q, aux)
         body_motion = (pos, jv, jw)  # what _generalised_force needs of the bodies
     else:
-        pos, rot = _fk_one(robot, q, aux)
+        pos, rot = fk_one(robot, q, aux)
     centres = sphere_centres(model, pos, rot)
     radius = model.radius
 
@@ -771,10 +771,10 @@ def collision_rows_and_jacobian(
 
 
 def _robot_spheres_one(robot: Robot, q: Array, aux: Array, spheres: RobotSpheres):
-    return sphere_centres(spheres, *_fk_one(robot, q, aux)), spheres.radius
+    return sphere_centres(spheres, *fk_one(robot, q, aux)), spheres.radius
 
 
-_robot_spheres = jax.jit(_batched(_robot_spheres_one))
+_robot_spheres = jax.jit(batched(_robot_spheres_one))
 
 
 def robot_spheres(
@@ -826,7 +826,7 @@ def _reference_slots(spheres: RobotSpheres, model: SphereModel) -> np.ndarray:
 
 
 @jax.jit
-@_batched
+@batched
 def _clearances(robot, q, aux, spheres, model, slots, obstacles) -> Clearances:
     checked = checked_distances(robot, check_everything(model, obstacles), q, aux)
     d, d_pair = checked.obstacle, checked.pair

@@ -308,7 +308,7 @@ def _broadcast_aux(robot: Robot, q: Array, aux) -> Array:
     return jnp.broadcast_to(aux, (*q.shape[:-1], aux.shape[-1]))
 
 
-def _batched(fn, native: bool = False):
+def batched(fn, native: bool = False):
     """Lift ``fn(robot, q, aux, *rest)`` written for one configuration to any leading batch shape
     (``native``: ``fn`` already broadcasts over a leading batch axis, so no vmap is needed)."""
 
@@ -490,8 +490,10 @@ def _stack_poses(positions, rotations, batch_shape) -> tuple[Array, Array]:
     return pos, rot
 
 
-def _fk_one(robot: Robot, q: Array, aux: Array) -> tuple[Array, Array]:
-    """World positions (B, 3) and rotations (B, 3, 3) of every body; any batch shape of q."""
+def fk_one(robot: Robot, q: Array, aux: Array) -> tuple[Array, Array]:
+    """World positions (B, 3) and rotations (B, 3, 3) of every body; any batch shape of q, with
+    ``aux`` given (no checks, no jit, stacked in one step: for use inside a caller's traced code;
+    ``forward_kinematics`` is the checked, compiled form)."""
     return _stack_poses(*_fk_lists(robot, q, aux), q.shape[:-1])
 
 
@@ -575,7 +577,7 @@ def forward_kinematics(
     leave constants), then one copy into the stacked arrays. Fused into one program, XLA:CPU
     builds the stacked output several times slower than it computes the tree. Inside a caller's
     jit both steps inline into the caller's program (jaxplan's own jitted code calls
-    ``_fk_one``, which stacks in one step).
+    ``fk_one``, which stacks in one step).
     """
     q = jnp.asarray(q)
     _check_q(robot, q)
@@ -589,7 +591,7 @@ def forward_kinematics(
 
 
 @jax.jit
-@functools.partial(_batched, native=True)
+@functools.partial(batched, native=True)
 def joint_values(
     robot: Robot, q: Float[Array, "*batch N"], aux: Float[Array, "*batch A"] | None = None
 ) -> Float[Array, "*batch J"]:
@@ -606,9 +608,12 @@ def frame_index(robot: Robot, name: str) -> tuple[str, int]:
     raise FrameNotFoundError("frame", name, robot.frame_names())
 
 
-def _frame_one(robot: Robot, q: Array, aux: Array, name: str) -> tuple[Array, Array]:
+def frame_one(robot: Robot, q: Array, aux: Array, name: str) -> tuple[Array, Array]:
+    """World position (3,) and rotation (3, 3) of one body or site at one configuration ``q``
+    with ``aux`` given (no checks, no jit: for use inside a caller's traced code; ``frame_pose``
+    is the checked, batched, compiled form)."""
     kind, i = frame_index(robot, name)
-    pos, rot = _fk_one(robot, q, aux)
+    pos, rot = fk_one(robot, q, aux)
     if kind == "body":
         return pos[i], rot[i]
     b = robot.site_body[i]
@@ -624,7 +629,7 @@ def frame_pose(
 ) -> tuple[Float[Array, "*batch 3"], Float[Array, "*batch 3 3"]]:
     """World position and rotation matrix of one body or site (e.g. ``"hand_palm_link"``)."""
     frame_index(robot, name)  # fail before tracing the batch
-    return _batched(_frame_one)(robot, q, aux, name)
+    return batched(frame_one)(robot, q, aux, name)
 
 
 def angular_jacobian(rot: Float[Array, "*b 3 3"], drot: Float[Array, "*b 3 3 N"]) -> Array:
@@ -643,7 +648,7 @@ def angular_jacobian(rot: Float[Array, "*b 3 3"], drot: Float[Array, "*b 3 3 N"]
 
 def _jacobian_one(robot: Robot, q: Array, aux: Array, name: str) -> Array:
     def pose(qq):
-        return _frame_one(robot, qq, aux, name)
+        return frame_one(robot, qq, aux, name)
 
     (_, rot), (dpos, drot) = pose(q), jax.jacfwd(pose)(q)
     return jnp.concatenate([dpos, angular_jacobian(rot, drot)], axis=0)
@@ -659,4 +664,4 @@ def frame_jacobian(
     """Geometric Jacobian of a frame w.r.t. ``q``: rows 0-2 linear velocity, 3-5 angular velocity,
     both in the world frame (MuJoCo's ``mj_jacSite`` convention), couplings included."""
     frame_index(robot, name)
-    return _batched(_jacobian_one)(robot, q, aux, name)
+    return batched(_jacobian_one)(robot, q, aux, name)

@@ -46,7 +46,7 @@ from .collision import (
 )
 from .contacts import ContactRules, allowed_at
 from .errors import ConfigurationError
-from .kinematics import Robot, _frame_one, frame_index
+from .kinematics import Robot, frame_index, frame_one
 
 
 @jax.tree_util.register_dataclass
@@ -290,7 +290,7 @@ def rotation_log(rot: Float[Array, "3 3"]) -> Float[Array, " 3"]:
 def pose_error_one(robot: Robot, q: Array, pos: Array, rot: Array, frame: str, aux: Array) -> Array:
     """Palm pose error at one configuration: position error (world) and rotation log of
     ``R_target^T R`` (in the target frame), 6 entries [m, rad]."""
-    p, r = _frame_one(robot, q, aux, frame)
+    p, r = frame_one(robot, q, aux, frame)
     return jnp.concatenate([p - pos, rotation_log(rot.T @ r)])
 
 
@@ -328,7 +328,7 @@ def tilt_excess(robot: Robot, problem: PlanningProblem, q: Array, c: int | Array
     """How far the carried object's vertical axis is tilted beyond the bound (less
     ``slack_deg``) at check point ``c``, as ``cos(bound) - up_z`` (0 where it is within, or
     nothing is carried there)."""
-    _, rot = _frame_one(robot, q, robot.aux_default, problem.palm_frame)
+    _, rot = frame_one(robot, q, robot.aux_default, problem.palm_frame)
     up_z = rot[2] @ problem.carried_up
     bound = jnp.arccos(jnp.clip(problem.tilt_cos, -1.0, 1.0)) - jnp.radians(slack_deg)
     excess = jnp.maximum(jnp.cos(jnp.maximum(bound, 0.0)) - up_z, 0.0)
