@@ -51,8 +51,16 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from .choices import BACKENDS, DEVICES, MODES
-from .errors import ConfigurationError
+from .choices import DEVICES, MODES
+from .command_line import (
+    backend_option,
+    cache_option,
+    device_option,
+    enable_caching,
+    select_device,
+    writable_folder,
+)
+from .errors import ConfigurationError, choose
 
 SUMMARY_COLUMNS = (
     "task",
@@ -626,15 +634,13 @@ def run_batch(
     the defaults of tasks that do not set them; ``config`` the planner's settings
     (``PlanConfig``); ``engine``: ``LocalEngine()`` (default) or ``RayEngine(...)``.
     ``TaskFileError`` (before any planning) for bad task files."""
-    from .choices import MODES as modes
     from .config import PlanConfig
-    from .errors import choose
     from .experiments import config_record, write_csv_atomic
     from .plan_file import write_plan
     from .results import portable_path, run_metadata, write_json_atomic
     from .task_file import TaskFileError, TaskSpec, build_scene, read_tasks
 
-    choose("mode", mode, modes)
+    choose("mode", mode, MODES)
     for name, value in (("num_seeds", num_seeds), ("batch_size", batch_size)):
         if not isinstance(value, int) or isinstance(value, bool) or value < 1:
             raise ConfigurationError(f"{name} must be a positive integer; got {value!r}")
@@ -762,8 +768,8 @@ def run_batch(
 
 def add_batch_command(sub, command) -> Any:
     """Add ``jaxplan batch`` to the command line's subparsers ``sub``; ``command`` makes a
-    subcommand (``cli._command(sub, name, help, description, examples)``). Imports nothing
-    heavy: the command's function imports the planner when it runs."""
+    subcommand (``command_line.add_command(sub, name, help, description, examples)``). Imports
+    nothing heavy: the command's function imports the planner when it runs."""
     parser = command(
         sub, "batch", "plan many task files (in one process or on Ray) into DIR, with a summary",
         "Plan every task of the task files (JSON or YAML: one task a file; JSONL: one a line; "
@@ -810,19 +816,8 @@ def add_batch_command(sub, command) -> Any:
         action="store_true",
         help="skip the simulated execution: return the cheapest verified seed",
     )
-    parser.add_argument(
-        "--device",
-        choices=DEVICES,
-        default=None,
-        help="run JAX on the CPU or the GPU (default: JAX's choice, a GPU if there is one)",
-    )
-    parser.add_argument(
-        "--backend",
-        choices=BACKENDS,
-        default=None,
-        help="simulated execution: c (mujoco.rollout) or mjx; default: mjx when JAX runs on a "
-        "GPU, else c",
-    )
+    device_option(parser)
+    backend_option(parser)
     parser.add_argument(
         "--ray",
         default=None,
@@ -848,12 +843,7 @@ def add_batch_command(sub, command) -> Any:
         help="with --ray: GPUs per actor (a fraction shares one; default: 1 with --device gpu, "
         "else 0)",
     )
-    parser.add_argument(
-        "--no-cache",
-        action="store_true",
-        help="do not use the persistent compilation cache (JAXPLAN_CACHE_DIR, default "
-        "~/.cache/jaxplan/jax)",
-    )
+    cache_option(parser)
     loud = parser.add_mutually_exclusive_group()
     loud.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     loud.add_argument(
@@ -874,7 +864,6 @@ def batch_command(args) -> int:
     """``jaxplan batch``: the command's function (``args`` from ``add_batch_command``)."""
     import importlib.util
 
-    from .cli import _caching, _select_device, _writable_folder
     from .task_file import read_tasks
 
     for option in ("seeds", "batch_size"):
@@ -891,12 +880,12 @@ def batch_command(args) -> int:
             "--ray needs Ray, which is not installed: pip install -e '.[cluster]' (or pip "
             "install 'ray[default]')"
         )
-    out = _writable_folder(args.out)
+    out = writable_folder(args.out)
     specs = read_tasks(args.tasks)
     # on Ray the driver only checks and groups the tasks (host work): its JAX stays on the
     # CPU, and the GPUs are the actors'
-    _select_device("cpu" if args.ray is not None else args.device)
-    _caching(args)
+    select_device("cpu" if args.ray is not None else args.device)
+    enable_caching(args)
     from .config import PlanConfig
 
     config = PlanConfig().replace(simulate=not args.no_simulate, backend=args.backend)
@@ -927,17 +916,3 @@ def batch_command(args) -> int:
             print(f"  {row['task']} ({row['source']}): {row['reason']}")
     print(f"  -> {out / 'summary.json'}, {out / 'summary.csv'}")
     return 0 if counts["success"] == counts["tasks"] else 1
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m jaxplan.batch ARGS``: ``jaxplan batch ARGS``, with the command line's error
-    handling (``jaxplan.cli.main``)."""
-    from .cli import main as cli_main  # cli imports this module at its top
-
-    return cli_main(["batch", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    from jaxplan.batch import main as _main  # the module's own objects, not __main__'s (Ray)
-
-    sys.exit(_main())

@@ -9,7 +9,16 @@ from pathlib import Path
 import numpy as np
 
 from .batch import add_batch_command
-from .choices import AXES, BACKENDS, DEVICES, MODES
+from .choices import AXES, MODES
+from .command_line import (
+    add_command,
+    backend_option,
+    cache_option,
+    device_option,
+    enable_caching,
+    select_device,
+    writable_folder,
+)
 from .errors import ConfigurationError, JaxplanError
 from .viewer import add_view_command
 
@@ -87,58 +96,6 @@ def _summary(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
-def _select_device(device: str | None) -> None:
-    """Make JAX use ``device`` (before any computation); a clear error if there is none."""
-    if device is None:
-        return
-    import jax
-
-    if device not in DEVICES:
-        raise ConfigurationError(f"unknown device {device!r}; valid: {', '.join(DEVICES)}")
-    platform = "cuda" if device == "gpu" else "cpu"
-    try:
-        jax.config.update("jax_platforms", platform)
-        jax.devices()
-    except RuntimeError as err:
-        raise ConfigurationError(
-            f"--device {device}: JAX finds no {device.upper()} ({err}); install jaxplan[cuda] "
-            "on a machine with an NVIDIA GPU, or use --device cpu"
-        ) from err
-
-
-def _writable_folder(folder: str | Path, option: str = "--out") -> Path:
-    """A folder that exists (or can be made) and can be written to; checked before any
-    planning, so that a bad ``--out`` costs no planning time."""
-    import os
-    import tempfile
-
-    folder = Path(folder)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".jaxplan-write-check-"):
-            pass
-    except OSError as err:
-        reason = err.strerror or str(err)
-        raise ConfigurationError(
-            f"{option} {str(folder)!r} is not a folder jaxplan can write to ({reason}); "
-            "choose another folder"
-        ) from err
-    if not os.access(folder, os.W_OK):
-        raise ConfigurationError(f"{option} {str(folder)!r} is not writable; choose another folder")
-    return folder
-
-
-def _caching(args: argparse.Namespace) -> None:
-    """The persistent compilation cache: on unless ``--no-cache`` (see ``compile_cache``)."""
-    import os
-
-    if getattr(args, "no_cache", False):
-        os.environ["JAXPLAN_NO_CACHE"] = "1"
-    from .compile_cache import enable
-
-    enable()
-
-
 def _reporter(args: argparse.Namespace):
     from .progress import StatusLine
 
@@ -151,9 +108,9 @@ def _start(args: argparse.Namespace, counts: tuple[str, ...], out) -> Path:
     folder."""
     for option in counts:
         _at_least_one(args, option)
-    folder = _writable_folder(out)
-    _select_device(args.device)
-    _caching(args)
+    folder = writable_folder(out)
+    select_device(args.device)
+    enable_caching(args)
     return folder
 
 
@@ -266,7 +223,7 @@ def _render(args: argparse.Namespace) -> int:
 
     plan_json = Path(args.plan)
     out = Path(args.out) if args.out else plan_json.with_suffix(".gif")
-    _writable_folder(out.parent)
+    writable_folder(out.parent)
     result = render_plan(plan_json, out, fps=args.fps, width=args.width, height=args.height)
     print(f"{result.frames} frames ({result.duration_s:.1f} s) -> {result.animation}")
     if result.strip is not None:
@@ -279,7 +236,7 @@ def _export(args: argparse.Namespace) -> int:
     from .results import write_json_atomic
 
     trajectory = ros_joint_trajectory(read_plan(args.plan))
-    _writable_folder(Path(args.ros).parent, "--ros")
+    writable_folder(Path(args.ros).parent, "--ros")
     path = write_json_atomic(args.ros, trajectory)
     print(
         f"{len(trajectory['points'])} points of {len(trajectory['joint_names'])} joints -> {path}"
@@ -343,38 +300,6 @@ def _table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
-    """Every option's default shown (unless its help says it, or it is a flag); the description
-    and examples kept as written."""
-
-    def _fill_text(self, text, width, indent):
-        import textwrap
-
-        return "\n".join(
-            line
-            if line.startswith(" ") or not line
-            else textwrap.fill(line, width, initial_indent=indent, subsequent_indent=indent)
-            for line in text.splitlines()
-        )
-
-    def _get_help_string(self, action):
-        text = action.help or ""
-        if "default" in text or action.default in (None, False, argparse.SUPPRESS):
-            return text
-        if action.option_strings or action.nargs in ("?", "*"):
-            value = action.default
-            shown = " ".join(map(str, value)) if isinstance(value, list) else value
-            return f"{text} (default: {shown})"
-        return text
-
-
-def _command(sub, name: str, help: str, description: str, examples: list[str]):
-    epilog = "examples:\n" + "\n".join(f"  {line}" for line in examples)
-    return sub.add_parser(
-        name, help=help, description=description, epilog=epilog, formatter_class=_HelpFormatter
-    )
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The command line's parser (imports nothing heavy: ``--help`` answers at once)."""
     parser = argparse.ArgumentParser(
@@ -385,7 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    summary = _command(
+    summary = add_command(
         sub, "summary",
         "load the robot and a scene, print a summary and check the forward kinematics",
         "Load the robot model and a scene, print a summary, and check jaxplan's forward "
@@ -395,7 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     _scene_option(summary)
     summary.set_defaults(func=_summary)
 
-    planp = _command(
+    planp = add_command(
         sub, "plan", "plan a pick-and-place in a scene and write plan.json",
         "Plan the scene's pick-and-place (one trajectory, or two for two-step) over many seeds, "
         "verify the candidates in MuJoCo, execute the fastest in simulation, and write "
@@ -431,14 +356,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="one-step: the palm's largest speed at the pick [m/s] (default: "
         "jaxplan.config.GRASP_SPEED)",
     )
-    _device_option(planp)
-    _backend_option(planp)
+    device_option(planp)
+    backend_option(planp)
     _run_options(planp)
     planp.set_defaults(
         func=_plan, interrupted="nothing was written (an earlier plan.json is unchanged)"
     )
 
-    exp = _command(
+    exp = add_command(
         sub, "experiment", "the paper's experiment: one-step against two-step, N trials each",
         "The paper's protocol: model the scene once (perception), then plan and execute "
         "one-step and two-step N times each; report planning time, path length and execution "
@@ -456,15 +381,15 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument(
         "--out", default=None, metavar="DIR", help="results folder (default: results/paper)"
     )
-    _device_option(exp)
-    _backend_option(exp)
+    device_option(exp)
+    backend_option(exp)
     _run_options(exp)
     exp.set_defaults(
         func=_experiment,
         interrupted="the finished trials are kept; rerun the same command to resume",
     )
 
-    sweep = _command(
+    sweep = add_command(
         sub, "sweep", "success, execution and planning time against one setting",
         "Plan randomised tasks for each value of one setting and report success rate, best "
         "execution time and planning time (JSON, CSV, PNG under results/NAME). Resumes an "
@@ -486,14 +411,14 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument(
         "--out", default=None, metavar="DIR", help="results folder (default: results/sweep_AXIS)"
     )
-    _device_option(sweep)
-    _backend_option(sweep)
+    device_option(sweep)
+    backend_option(sweep)
     _run_options(sweep)
     sweep.set_defaults(
         func=_sweep, interrupted="the finished trials are kept; rerun the same command to resume"
     )
 
-    bench = _command(
+    bench = add_command(
         sub, "bench", "time planning on a scene for several seed counts",
         "Plan the scene once per seed count to compile, then --repeats times warm; print the "
         "median planning time and write DIR/bench.json. The full benchmarks are the "
@@ -505,11 +430,11 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--mode", default="one-step", choices=MODES, help="planning mode")
     bench.add_argument("--repeats", type=int, default=3, help="warm calls per seed count")
     bench.add_argument("--out", default="results/bench", metavar="DIR", help="output folder")
-    _device_option(bench)
+    device_option(bench)
     _run_options(bench)
     bench.set_defaults(func=_bench, interrupted="nothing was written")
 
-    render = _command(
+    render = add_command(
         sub, "render", "render a plan.json's execution to a GIF and a PNG strip",
         "Replay a plan (its timed trajectory if recorded, else its waypoints timed as the "
         "execution times them) with MuJoCo's offscreen renderer, the planned palm path drawn "
@@ -526,7 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--height", type=int, default=360, help="frame height in pixels")
     render.set_defaults(func=_render, interrupted="no animation was written")
 
-    export = _command(
+    export = add_command(
         sub, "export", "export a plan.json's timed trajectory as a ROS JointTrajectory",
         "Write the plan's timed trajectory as a ROS trajectory_msgs/JointTrajectory (JSON: "
         "joint_names and points), the gripper (hand_motor_joint) as one more joint.",
@@ -537,8 +462,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--ros", required=True, metavar="OUT_JSON", help="where to write the JointTrajectory"
     )
     export.set_defaults(func=_export, interrupted="nothing was written")
-    add_batch_command(sub, _command)
-    add_view_command(sub, _command)
+    add_batch_command(sub, add_command)
+    add_view_command(sub, add_command)
     return parser
 
 
@@ -551,32 +476,8 @@ def _scene_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _device_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--device",
-        choices=DEVICES,
-        default=None,
-        help="run JAX on the CPU or the GPU (default: JAX's choice, a GPU if there is one)",
-    )
-
-
-def _backend_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--backend",
-        choices=BACKENDS,
-        default=None,
-        help="simulated execution: c (MuJoCo's multi-threaded mujoco.rollout) or mjx (MJX, "
-        "jitted); default: mjx when JAX runs on a GPU, else c",
-    )
-
-
 def _run_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--no-cache",
-        action="store_true",
-        help="do not use the persistent compilation cache (JAXPLAN_CACHE_DIR, default "
-        "~/.cache/jaxplan/jax)",
-    )
+    cache_option(parser)
     loud = parser.add_mutually_exclusive_group()
     loud.add_argument(
         "-q", "--quiet", action="store_true", help="no progress lines (only the result)"

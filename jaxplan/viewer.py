@@ -1779,7 +1779,7 @@ def _task_arg(text: str) -> int | str:
 
 def add_view_command(sub, command: Callable[..., Any]):
     """Add the ``view`` subcommand to ``sub`` (an argparse subparsers object); ``command`` makes
-    the parser (the command line's ``_command(sub, name, help, description, examples)``).
+    the parser (``command_line.add_command(sub, name, help, description, examples)``).
     Nothing heavy is imported until it runs."""
     view = command(
         sub, "view", "open plans, their seeds and executions in an interactive browser viewer",

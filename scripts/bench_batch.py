@@ -5,9 +5,9 @@ workers, all in the same run and on the same device.
 - Tasks: ``--tasks`` randomised tasks (``jaxplan.random_scene(first_task + i)``: the object's
   pose on the table, the shelf's position), written as one JSONL task file
   (``jaxplan.task_file.task_record``).
-- Batch: one ``jaxplan batch TASKS.jsonl`` process, run as ``python -m jaxplan.batch`` (the
-  same function; ``--batch-size`` tasks per compiled ``plan_many`` call); its tasks per second are the tasks over the process's wall time, start,
-  imports and compilation included (the summary's own planning rate is recorded beside it).
+- Batch: one ``jaxplan batch TASKS.jsonl`` process, run as ``python -m jaxplan.cli batch``
+  (``--batch-size`` tasks per compiled ``plan_many`` call); its tasks per second are the tasks
+  over the process's wall time, start, imports and compilation included (the summary's own planning rate is recorded beside it).
 - Loop: ``jaxplan plan --scene TASK.xml`` in a fresh process per task, for the first
   ``--loop-tasks`` tasks (each task's scene written as a standalone MJCF file with
   ``mujoco.MjSpec.to_xml``: `jaxplan plan` takes a scene file). Its tasks per second are the
@@ -127,7 +127,7 @@ def _shown(command: list[str], work: Path) -> str:
 def run_batch(args, work: Path, tasks: Path, name: str, extra: list[str]) -> dict:
     out = work / name
     command = [
-        sys.executable, "-m", "jaxplan.batch", str(tasks), "--out", str(out),
+        sys.executable, "-m", "jaxplan.cli", "batch", str(tasks), "--out", str(out),
         "--seeds", str(args.seeds), "--batch-size", str(args.batch_size),
         "--device", args.device, "-q", *extra,
     ]  # fmt: skip

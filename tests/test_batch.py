@@ -17,7 +17,7 @@ import warnings
 import numpy as np
 import pytest
 
-from jaxplan import cli, pipeline, plan_file
+from jaxplan import pipeline, plan_file
 from jaxplan.batch import (
     SUMMARY_COLUMNS,
     BatchProgress,
@@ -29,6 +29,7 @@ from jaxplan.batch import (
     run_batch,
     structure_key,
 )
+from jaxplan.command_line import add_command
 from jaxplan.config import PlanConfig
 from jaxplan.experiments import read_csv
 from jaxplan.pipeline import plan_many
@@ -44,7 +45,7 @@ INSIDE_THE_TABLE = [0.85, 0.0, 0.385]  # the table top spans z 0.37-0.40 about x
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jaxplan")
-    add_batch_command(parser.add_subparsers(dest="command", required=True), cli._command)
+    add_batch_command(parser.add_subparsers(dest="command", required=True), add_command)
     return parser
 
 
@@ -309,10 +310,10 @@ def test_the_progress_bar_draws_on_a_terminal_and_stays_quiet_off_it():
 def test_the_command_help_imports_nothing_heavy():
     code = (
         "import argparse, contextlib, io, sys\n"
-        "from jaxplan import cli\n"
         "from jaxplan.batch import add_batch_command\n"
+        "from jaxplan.command_line import add_command\n"
         "parser = argparse.ArgumentParser(prog='jaxplan')\n"
-        "add_batch_command(parser.add_subparsers(dest='command'), cli._command)\n"
+        "add_batch_command(parser.add_subparsers(dest='command'), add_command)\n"
         "out = io.StringIO()\n"
         "with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):\n"
         "    parser.parse_args(['batch', '--help'])\n"

@@ -28,6 +28,7 @@ from PIL import Image
 from playwright.sync_api import sync_playwright
 
 from jaxplan import frame_pose, rollout
+from jaxplan.command_line import add_command
 from jaxplan.errors import ConfigurationError
 from jaxplan.execution import build_executions
 from jaxplan.plan_file import FRAMES, UNITS, scene_reference, trajectory_record
@@ -186,16 +187,10 @@ def batch(scene, tmp_path_factory) -> Path:
 # --------------------------------------------------------------------------- the command
 
 
-def _command(sub, name, help, description, examples):
-    """What the command line's ``_command`` does (a subparser with examples)."""
-    epilog = "examples:\n" + "\n".join(f"  {line}" for line in examples)
-    return sub.add_parser(name, help=help, description=description, epilog=epilog)
-
-
 def test_view_command_serves_localhost_unless_told_and_imports_nothing_heavy():
     parser = argparse.ArgumentParser(prog="jaxplan")
     sub = parser.add_subparsers(dest="command", required=True)
-    view = add_view_command(sub, _command)
+    view = add_view_command(sub, add_command)
     args = parser.parse_args(["view", "results/plan/plan.json"])
     assert args.host == DEFAULT_HOST == "127.0.0.1" and args.port == 8080
     assert callable(args.func) and "unchanged" in args.interrupted
