@@ -319,7 +319,7 @@ def add_noise(hits: RayHits, noise: NoiseModel, rng: np.random.Generator) -> np.
     with np.errstate(invalid="ignore"):
         valid = np.isfinite(z) & (z >= noise.min_range) & (z <= noise.max_range)
         valid &= hits.incidence <= np.deg2rad(noise.max_incidence_deg)
-    valid &= ~_occlusion_shadow(z, noise.edge_jump)
+    valid &= ~occlusion_shadow(z, noise.edge_jump)
     valid &= rng.random(z.shape) >= noise.random_dropout
     sigma = noise.axial_sigma(np.where(valid, z, 1.0), np.where(valid, hits.incidence, 0.0))
     noisy = z + sigma * rng.standard_normal(z.shape)
@@ -333,7 +333,7 @@ def lateral_jitter(
     return noise.lateral_px / NATIVE_FOCAL_PX * rng.standard_normal((*shape, 2))
 
 
-def _occlusion_shadow(z: np.ndarray, jump: float) -> np.ndarray:
+def occlusion_shadow(z: np.ndarray, jump: float) -> np.ndarray:
     """Pixels with a 4-neighbour nearer by more than ``jump`` (the far side of a depth edge);
     pixels next to a ray that hits nothing count as edges too."""
     if not np.isfinite(jump):

@@ -542,7 +542,7 @@ def _time_one(
 
 
 @functools.partial(jax.jit, static_argnames=("points_per_segment", "palm_frame"))
-def _time_parameterize_batch(
+def time_parameterize_flat(
     robot: Robot,
     waypoints: Array,
     limits: TimingLimits,
@@ -551,7 +551,9 @@ def _time_parameterize_batch(
     points_per_segment: int,
     palm_frame: str,
 ) -> TimedPath:
-    """One compiled call for a flat batch (B, K + 1, N) of candidates."""
+    """One compiled call for a flat batch (B, K + 1, N) of candidates, with a grasp index and a
+    grasp speed each, the arguments already checked: ``time_parameterize`` checks, broadcasts
+    and flattens them, then calls this (one compiled program per shape, not per number)."""
 
     def one(w, i, v):
         return _time_one(robot, w, limits, i, v, points_per_segment, palm_frame)
@@ -691,7 +693,7 @@ def time_parameterize(
     )
     flat = waypoints.reshape(-1, num_knots, robot.num_q)
     size = flat.shape[0]
-    out = _time_parameterize_batch(
+    out = time_parameterize_flat(
         robot,
         flat,
         limits,

@@ -108,10 +108,10 @@ def test_noise_model_statistics_and_dropouts(scene, sensing):
     with np.errstate(invalid="ignore"):
         grazing = hits.incidence > np.deg2rad(noise.max_incidence_deg)
     assert grazing.any() and not valid[grazing].any()
-    assert not valid[S._occlusion_shadow(hits.depth, noise.edge_jump)].any()
+    assert not valid[S.occlusion_shadow(hits.depth, noise.edge_jump)].any()
     # random dropouts at the configured rate, far from edges and grazing
     plain = np.isfinite(hits.depth) & ~grazing & (hits.depth < noise.max_range)
-    plain &= ~S._occlusion_shadow(hits.depth, noise.edge_jump)
+    plain &= ~S.occlusion_shadow(hits.depth, noise.edge_jump)
     assert 1 - valid[plain].mean() == pytest.approx(noise.random_dropout, abs=0.005)
     # normalised residuals are standard normal: the model's sigma grows with depth squared
     z = (noisy - hits.depth)[plain & valid] / noise.axial_sigma(
@@ -121,6 +121,9 @@ def test_noise_model_statistics_and_dropouts(scene, sensing):
     assert noise.axial_sigma(np.array(2.0), np.array(0.3)) > 3 * noise.axial_sigma(
         np.array(0.7), np.array(0.3)
     )
+    # the noiseless model returns the exact depth of every hit (NaN where nothing is hit)
+    exact = S.add_noise(hits, S.NOISELESS, np.random.default_rng(0))
+    np.testing.assert_array_equal(exact, hits.depth)
 
 
 def test_sense_is_reproducible_and_leaves_the_scene_alone(scene):

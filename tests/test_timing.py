@@ -428,7 +428,7 @@ def test_batch_equals_single_candidates_and_numbers_do_not_recompile(robot, batc
         np.testing.assert_allclose(getattr(single, name), getattr(timed, name)[1], rtol=1e-12)
     np.testing.assert_allclose(single.spline.coefficients, timed.spline.coefficients[1], atol=1e-14)
 
-    compiled = timing._time_parameterize_batch._cache_size()
+    compiled = timing.time_parameterize_flat._cache_size()
     slower = timing.time_parameterize(
         robot,
         batch + 0.01,
@@ -440,7 +440,7 @@ def test_batch_equals_single_candidates_and_numbers_do_not_recompile(robot, batc
     wider = dataclasses.replace(timing.TimingLimits.from_robot(robot), lower=robot.q_lower - 0.1)
     for other in (wider, unbounded(robot)):  # a new joint range is a number too
         timing.time_parameterize(robot, batch, limits=other)
-    assert timing._time_parameterize_batch._cache_size() == compiled
+    assert timing.time_parameterize_flat._cache_size() == compiled
 
 
 # --- grasp on the move ----------------------------------------------------------------------
