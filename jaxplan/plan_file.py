@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigurationError
-from .results import jsonable
+from .results import atomic_output, jsonable, run_metadata
 
 SCHEMA_VERSION = 2
 SCHEMA_PATH = Path(__file__).with_name("schemas") / "plan.schema.json"
@@ -97,8 +97,6 @@ def scene_reference(scene_path: str | os.PathLike, plan_dir: str | os.PathLike) 
 
 def plan_record(result, scene, plan_dir: str | os.PathLike, perceived: bool = False) -> dict:
     """The JSON record of a plan (``plan.json`` in ``plan_dir``), schema version 2."""
-    from .results import run_metadata
-
     best = result.best
     shown = best if best is not None else int(np.argmin(result.cost))
     grasp = result.grasps[result.grasp[shown]]
@@ -156,8 +154,6 @@ def plan_record(result, scene, plan_dir: str | os.PathLike, perceived: bool = Fa
 
 def write_plan(path: str | os.PathLike, record: dict) -> Path:
     """Write a plan record atomically (compact JSON: the trajectory is long)."""
-    from .results import atomic_output
-
     path = Path(path)
     with atomic_output(path) as tmp:
         tmp.write_text(json.dumps(record, separators=(",", ":")) + "\n", encoding="utf-8")

@@ -45,6 +45,7 @@ import mujoco
 import numpy as np
 
 from .errors import ConfigurationError, JaxplanError
+from .execution import build_executions
 from .kinematics import frame_pose, joint_values
 from .plan_file import read_plan
 from .results import atomic_output, run_metadata
@@ -189,8 +190,6 @@ def time_waypoints(
     passes the pick at its grasp speed, two-step stops there while the gripper closes) and
     sample the motion at the controller's rate: times (S,), joint values (S, 8) and the time
     the gripper is told to close [s]."""
-    from .execution import build_executions
-
     ex = build_executions(scene.robot, waypoints, mode=mode, pick_waypoint=pick_waypoint)
     if not bool(ex.ok[0]):
         raise ConfigurationError("the plan's waypoints could not be timed (non-finite result)")

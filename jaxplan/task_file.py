@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 
 from .choices import MODES
-from .errors import ConfigurationError
+from .errors import ConfigurationError, SceneError
 
 SCHEMA_VERSION = 1
 SCHEMA_PATH = Path(__file__).with_name("schemas") / "task.schema.json"
@@ -455,8 +455,6 @@ def build_scene(spec: TaskSpec, cache: dict | None = None):
     copied and changed as the fields say. ``TaskFileError`` names any field whose names or
     values the scene rejects (with the valid choices)."""
     import mujoco
-
-    from .errors import SceneError
 
     fields, where = spec.fields, spec.source
     try:
