@@ -287,6 +287,19 @@ def quat_to_mat(quat: np.ndarray) -> np.ndarray:
     return mat.reshape(3, 3)
 
 
+def mat_to_quat(rot: np.ndarray) -> np.ndarray:
+    """The unit (w, x, y, z) quaternion of a rotation matrix (3, 3) (MuJoCo's
+    ``mju_mat2Quat``): the inverse of ``quat_to_mat``."""
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.asarray(rot, dtype=np.float64).reshape(9))
+    return quat
+
+
+def yaw_quat(yaw: float) -> np.ndarray:
+    """The (w, x, y, z) quaternion of a rotation by ``yaw`` about the z axis [rad]."""
+    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
 def _check_q(robot: Robot, q: Array, name: str = "q") -> None:
     if q.ndim == 0 or q.shape[-1] != robot.num_q:
         raise ConfigurationError(

@@ -45,16 +45,13 @@ FRAMES = {
 }
 
 
-def _quat_wxyz(rot: np.ndarray) -> list[float]:
-    import mujoco
-
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.asarray(rot, dtype=np.float64).reshape(-1))
-    return [float(x) for x in quat]
-
-
 def _pose(pos, rot) -> dict:
-    return {"position": np.asarray(pos, dtype=float).tolist(), "quaternion_wxyz": _quat_wxyz(rot)}
+    from .kinematics import mat_to_quat  # JAX: only when a plan is recorded, not read
+
+    return {
+        "position": np.asarray(pos, dtype=float).tolist(),
+        "quaternion_wxyz": mat_to_quat(rot).tolist(),
+    }
 
 
 def _grasp_record(grasp) -> dict:

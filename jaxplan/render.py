@@ -46,7 +46,7 @@ import numpy as np
 
 from .errors import ConfigurationError, JaxplanError
 from .execution import build_executions
-from .kinematics import frame_pose, joint_values
+from .kinematics import frame_pose, joint_values, mat_to_quat
 from .plan_file import read_plan
 from .results import atomic_output, run_metadata
 from .scene import Scene, load_scene
@@ -234,12 +234,6 @@ def _free_adr(model: mujoco.MjModel, body: str) -> int:
     return int(model.jnt_qposadr[model.body_jntadr[b]])
 
 
-def _quat(rot: np.ndarray) -> np.ndarray:
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.asarray(rot, dtype=np.float64).reshape(-1))
-    return quat
-
-
 def _robot_qpos(scene: Scene, q: np.ndarray) -> np.ndarray:
     """Full qpos (S, nq) with the robot's joints at q (S, 8), the carried object not yet set."""
     qpos = np.tile(scene.qpos_start, (len(q), 1))
@@ -260,7 +254,7 @@ def _carry(scene: Scene, qpos: np.ndarray, q: np.ndarray, pick_index: int) -> No
     adr = _free_adr(scene.model, scene.pick_object)
     for k in range(pick_index, len(q)):
         qpos[k, adr : adr + 3] = palm_p[k] + palm_r[k] @ rel_p
-        qpos[k, adr + 3 : adr + 7] = _quat(palm_r[k] @ rel_r)
+        qpos[k, adr + 3 : adr + 7] = mat_to_quat(palm_r[k] @ rel_r)
 
 
 def replay_plan(record: dict, scene: Scene) -> Replay:

@@ -420,13 +420,11 @@ def _quat(value: Sequence[float]) -> np.ndarray:
     return q if abs(norm - 1.0) < 1e-12 else q / norm
 
 
-def _yaw_quat(yaw: float) -> np.ndarray:
-    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-
-
 def _pose_quat(pose: Mapping[str, Any]) -> np.ndarray | None:
+    from .kinematics import yaw_quat  # JAX: only when a scene is built, not when tasks are read
+
     if "yaw" in pose:
-        return _yaw_quat(float(pose["yaw"]))
+        return yaw_quat(float(pose["yaw"]))
     if "quaternion_wxyz" in pose:
         return _quat(pose["quaternion_wxyz"])
     return None
@@ -575,6 +573,7 @@ def task_record(scene, base=None, name: str | None = None, **settings: Any) -> d
     import mujoco
 
     from .assets import PLANNING_JOINTS, default_scene_xml
+    from .kinematics import mat_to_quat
 
     path = Path(scene.path)
     builtin = path.resolve() == Path(default_scene_xml()).resolve()
@@ -656,8 +655,7 @@ def task_record(scene, base=None, name: str | None = None, **settings: Any) -> d
             )
     if moved_site:
         pos, rot = scene.site_pose(scene.place_target)
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, rot.reshape(-1))
+        quat = mat_to_quat(rot)
         record["place_target"] = {
             "site": scene.place_target,
             "position": _round_trip(pos),

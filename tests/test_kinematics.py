@@ -233,3 +233,25 @@ def test_planner_limits_stay_inside_the_models_range_in_float32(scene, robot):
             assert hi - 1e-6 <= float(upper) <= hi, name
             clipped = np.clip(np.array([lo - 1.0, hi + 1.0], dtype), lower, upper)
             assert lo <= float(clipped[0]) and float(clipped[1]) <= hi, name
+
+
+def test_rotation_conversions_against_axis_angle():
+    """``mat_to_quat`` of Rodrigues' matrix is +-(cos(a/2), sin(a/2) axis) (both are the
+    rotation), ``quat_to_mat`` inverts it, and ``yaw_quat`` is the rotation about z."""
+    from jaxplan.kinematics import mat_to_quat, quat_to_mat, yaw_quat
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = rng.uniform(0.0, np.pi)
+        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        rot = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+        want = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+        quat = mat_to_quat(rot)
+        np.testing.assert_allclose(quat * np.sign(quat @ want), want, atol=1e-12)
+        np.testing.assert_allclose(quat_to_mat(mat_to_quat(rot)), rot, atol=1e-12)
+        rz = np.array(
+            [[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]]
+        )
+        np.testing.assert_allclose(quat_to_mat(yaw_quat(angle)), rz, atol=1e-12)
