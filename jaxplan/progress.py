@@ -2,7 +2,8 @@
 reported to a callback, and the command line's reporter.
 
 ``plan(..., progress=callback)`` calls ``callback(phase, message)`` as each phase starts
-(``PHASES``) and ``callback("done", summary)`` at the end. ``StatusLine`` is the command line's
+(``task``, ``ik``, ``compile`` when the solve has to compile first, ``solve``, ``verify``,
+``simulate``) and ``callback("done", summary)`` at the end. ``StatusLine`` is the command line's
 reporter: on a terminal it rewrites one line on stderr with the phase and the elapsed time; when
 stderr is not a terminal it prints nothing (``verbose``: one line per phase, anywhere).
 """
@@ -13,9 +14,6 @@ import sys
 import time
 from collections.abc import Callable
 from typing import TextIO
-
-PHASES = ("task", "ik", "compile", "solve", "verify", "simulate", "done")
-"""What ``plan()`` reports, in order (``compile`` only when the solve has to compile first)."""
 
 Progress = Callable[[str, str], None]
 """``progress(phase, message)``."""

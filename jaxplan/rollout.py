@@ -168,13 +168,6 @@ class Verdict:
     final_object_pos: tuple[float, float, float]
     """The object's final centre [m]."""
 
-    def to_dict(self) -> dict:
-        out = dataclasses.asdict(self)
-        for k, v in out.items():
-            if isinstance(v, tuple):
-                out[k] = list(v)
-        return out
-
 
 # --------------------------------------------------------------------------- the scene
 
