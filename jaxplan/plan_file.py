@@ -3,10 +3,12 @@
 Version 2 (``SCHEMA_VERSION``) carries a ``units`` and ``frames`` block that says what its
 numbers are, the scene path relative to the plan file, every seed's outcome, the returned seed's
 timed trajectory once (``trajectory``: the planning joints at the control rate and the gripper
-command as a timeline), and the grasp in words and vectors. ``jaxplan/schemas/plan.schema.json``
-is its JSON Schema (``validate``). Files without ``schema_version`` are version 1 (written before
-it existed): ``read_plan`` still reads them for what they share with version 2 (waypoints, the
-trajectory), and says so for anything newer it cannot read. ``ros_joint_trajectory`` exports
+command as a timeline), the grasp in words and vectors, and, from ``jaxplan batch``, a
+``batch`` block (the task, its settings and their hash, the chunk that planned it).
+``jaxplan/schemas/plan.schema.json`` is its JSON Schema (``validate``); it names every field.
+Files without ``schema_version`` are version 1 (written before it existed): ``read_plan``
+still reads them for what they share with version 2 (waypoints, the trajectory), and says so
+for anything newer it cannot read. ``ros_joint_trajectory`` exports
 the trajectory as a ROS ``trajectory_msgs/JointTrajectory`` with the gripper as a joint.
 """
 
@@ -176,10 +178,12 @@ def validate(record: dict) -> None:
         ) from err
 
 
-def read_plan(path: str | os.PathLike) -> dict[str, Any]:
+def read_plan(path: str | os.PathLike, infeasible: bool = False) -> dict[str, Any]:
     """A plan file as a dict with ``schema_version`` set (1 for files without one) and
     ``scene`` resolved to a path; ``ConfigurationError`` if missing, not JSON, of an unknown
-    version, or without waypoints (an infeasible plan has nothing to show)."""
+    version, or without waypoints (an infeasible plan has no trajectory to show or export),
+    unless ``infeasible`` and it is a version 2 plan whose planning failed (its seeds can
+    still be shown)."""
     path = Path(path)
     if not path.is_file():
         raise ConfigurationError(f"plan file {str(path)!r} does not exist")
@@ -195,7 +199,8 @@ def read_plan(path: str | os.PathLike) -> dict[str, Any]:
             f"plan file {str(path)!r} has schema_version {version!r}; this jaxplan reads "
             f"versions 1 and {SCHEMA_VERSION}: update jaxplan"
         )
-    if record.get("waypoints") is None:
+    failed = version == SCHEMA_VERSION and record.get("status") == "infeasible"
+    if record.get("waypoints") is None and not (infeasible and failed):
         status = record.get("status", "unknown")
         raise ConfigurationError(
             f"plan file {str(path)!r} has no waypoints (status {status!r}): there is no plan to "

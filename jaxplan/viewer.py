@@ -223,26 +223,6 @@ def find_plans(path: str | os.PathLike) -> tuple[list[PlanEntry], dict | None]:
     return [entries[n] for n in sorted(entries)], summary
 
 
-def _read_infeasible(path: Path) -> dict | None:
-    """A version 2 plan file whose planning failed (``read_plan`` refuses those: no waypoints),
-    with ``scene`` resolved as ``read_plan`` does; None if it is not one."""
-    try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    if (
-        not isinstance(record, dict)
-        or record.get("schema_version") != 2
-        or record.get("waypoints") is not None
-        or record.get("status") != "infeasible"
-    ):
-        return None
-    scene = record.get("scene")
-    if isinstance(scene, str) and not Path(scene).is_absolute():
-        record["scene"] = str((path.parent / scene).resolve())
-    return record
-
-
 def _matrix(value: Any, what: str, columns: int, rows: int | None = None, finite: bool = True):
     """``value`` as a float matrix of ``columns`` columns (and ``rows`` rows); None entries
     become NaN unless ``finite``."""
@@ -336,12 +316,7 @@ def load_plan(path: str | os.PathLike) -> dict[str, Any]:
     from .plan_file import read_plan, validate
 
     path = Path(path)
-    try:
-        record = read_plan(path)
-    except ConfigurationError:
-        record = _read_infeasible(path)
-        if record is None:
-            raise
+    record = read_plan(path, infeasible=True)
     try:
         if record["schema_version"] == 2:
             validate(record)

@@ -1,6 +1,7 @@
 """``jaxplan.plan_file``: the plan file's schema, reading (version 1 and 2, clear errors) and the
 ROS export with the gripper as a joint. Plans written by the planner are validated in
-``tests/test_pipeline.py`` (they need a real plan)."""
+``tests/test_pipeline.py`` (they need a real plan) and ``tests/test_batch.py`` (with their
+``batch`` block); here a failed plan's record, built from a real task without planning."""
 
 import json
 
@@ -86,3 +87,53 @@ def test_bad_plan_files_are_clear_errors(tmp_path, content, match):
 def test_schema_rejects_a_broken_record():
     with pytest.raises(ConfigurationError, match="breaks the schema"):
         plan_file.validate(_record())  # lacks most required fields
+
+
+def _infeasible_plan(scene):
+    """A plan of three seeds of which none passed (``best`` None): one failed verification, one
+    hit the iteration limit, one diverged; no simulation."""
+    from jaxplan.pipeline import Plan
+    from jaxplan.solver import Status
+    from jaxplan.task import resolve_task
+    from jaxplan.verify import Verification
+
+    task = resolve_task(scene)
+    waypoints = np.tile(scene.q_start, (3, 11, 1))
+    waypoints[2, 3:] = np.nan
+    failed = Verification(False, ("collision: made by the test",), {}, None)
+    return Plan(
+        mode="one-step", scene=str(scene.path), joint_names=scene.robot.planning_joint_names,
+        waypoints=waypoints,
+        status=np.array([Status.CONVERGED, Status.ITERATION_LIMIT, Status.INFEASIBLE]),
+        cost=np.array([1.5, 2.0, np.nan]), position_error=np.zeros(3), rotation_error=np.zeros(3),
+        min_clearance=np.zeros(3), grasp=np.zeros(3, dtype=int), grasps=task.grasps,
+        verifications=(failed, None, None), best=None, pick_waypoint=5, place_waypoint=10,
+        planning_time_s=1.0,
+    )  # fmt: skip
+
+
+def test_a_failed_plan_and_a_batch_block_validate_and_nothing_else_does(tmp_path):
+    from jaxplan.scene import default_scene
+
+    scene = default_scene()
+    record = plan_file.plan_record(_infeasible_plan(scene), scene, tmp_path)
+    assert record["status"] == "infeasible" and record["best_seed"] is None
+    assert record["waypoints"] is None and record["trajectory"] is None
+    plan_file.validate(record)
+    path = plan_file.write_plan(tmp_path / "plan.json", record)
+    with pytest.raises(ConfigurationError, match="no waypoints"):
+        plan_file.read_plan(path)  # nothing to show or export
+    back = plan_file.read_plan(path, infeasible=True)  # but its seeds can be shown
+    assert back["scene"] == str(scene.path.resolve()) and back["seeds"][0]["verification"]
+    # as jaxplan batch writes it (jaxplan.batch.plan_chunk)
+    record["batch"] = {
+        "task": "t", "source": "tasks.jsonl:1", "settings": {"mode": "one-step"},
+        "key": "0123456789abcdef", "chunk_tasks": 1, "chunk_size": 2, "chunk_wall_s": 3.5,
+        "group": "abc", "worker": "host:1",
+    }  # fmt: skip
+    plan_file.validate(record)
+    for block, where in ((record, r"\(top level\)"), (record["batch"], "batch")):
+        block["extra_field"] = 1  # a field the schema does not name is refused
+        with pytest.raises(ConfigurationError, match=f"at {where}: Additional properties"):
+            plan_file.validate(record)
+        del block["extra_field"]
