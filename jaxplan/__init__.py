@@ -1,9 +1,10 @@
 """jaxplan: JAX-accelerated batch trajectory optimisation for one-step pick-and-place.
 
-The stack, each layer importing only those below it: models (``assets``) -> ``kinematics`` ->
-``collision`` -> ``problem`` -> ``solver`` -> ``task`` (with ``grasps``, ``contacts``) ->
-``planner`` (candidates) and ``verify`` -> ``execution`` / ``rollout`` (simulation) ->
-``pipeline`` (``plan``) -> ``perception`` -> ``experiments`` -> ``cli``.
+The stack, each layer importing only those to its left (the README's Layout section places
+every module): models (``assets``) -> ``kinematics`` -> ``collision`` -> ``problem`` ->
+``solver`` -> ``task`` (with ``grasps``, ``contacts``) -> ``planner`` (candidates) and
+``verify`` -> ``execution`` / ``rollout`` (simulation) -> ``pipeline`` (``plan``) ->
+``perception`` -> ``experiments`` -> ``batch`` / ``viewer`` -> ``cli``.
 
 The public names are imported on first use (``jaxplan.plan`` imports the planner, JAX and
 MuJoCo then), so that ``import jaxplan`` and the command line's ``--help`` stay fast.
