@@ -31,7 +31,7 @@ from .grasps import Grasp
 from .problem import PlanningProblem, build_problem
 from .progress import Progress, silent
 from .scene import Scene
-from .seeds import ik_restarts, interpolate_seeds, translated, wrap_near
+from .seeds import BaseRouter, ik_restarts, interpolate_seeds, translated, wrap_near
 from .sharding import map_sharded
 from .solver import SolverConfig, SolveResult, Status, solve_seeds
 from .task import Task, resolve_task
@@ -198,6 +198,8 @@ class Prepared:
     rng: np.random.Generator
     start: float
     """``time.perf_counter()`` when the preparation began."""
+    router: BaseRouter
+    """Base paths around the task's furniture, for the seeds."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -286,16 +288,19 @@ def prepare(
     noise = np.asarray(config.seeding.noise)
     shape = config.problem
     grasps = [task.grasps[g] for g in grasp_of_seed]
+    router = BaseRouter(task.obstacles)
     if mode == "one-step":
         T, p = shape.num_waypoints, shape.pick_waypoint
         anchors = pose_anchors(scene.robot, grasps, q_pick, q_place, p, T, shape.pre_poses,
                                lift_waypoints(shape)["one-step"])  # fmt: skip
-        seeds = interpolate_seeds(q0, anchors, T, noise, rng)
+        seeds = interpolate_seeds(q0, anchors, T, noise, rng, router)
     else:
         T2 = shape.two_step_waypoints
         anchors = pose_anchors(scene.robot, grasps, q_pick, None, T2, None, shape.pre_poses)
-        seeds = interpolate_seeds(q0, anchors, T2, noise, rng)
-    return Prepared(scene, task, mode, config, problems, grasp_of_seed, places, seeds, rng, start)
+        seeds = interpolate_seeds(q0, anchors, T2, noise, rng, router)
+    return Prepared(
+        scene, task, mode, config, problems, grasp_of_seed, places, seeds, rng, start, router
+    )
 
 
 def seed_grasps(
@@ -480,7 +485,8 @@ def place_candidates(
         anchors = pose_anchors(robot, grasps, np.broadcast_to(q_mid, q_place.shape), q_place,
                                None, T2, config.problem.pre_poses,
                                lift_waypoints(config.problem)["place"])  # fmt: skip
-        seeds.append(interpolate_seeds(q_mid, anchors, T2, np.asarray(config.seeding.noise), p.rng))
+        noise = np.asarray(config.seeding.noise)
+        seeds.append(interpolate_seeds(q_mid, anchors, T2, noise, p.rng, p.router))
         place = dataclasses.replace(p.problems[g]["place"], q_start=jnp.asarray(q_mid))
         batches.append(select_problems([place], np.zeros(num_seeds, dtype=int)))
     seconds = solve_stacked(robot, batches, seeds, config.solver, mesh, progress)

@@ -5,7 +5,11 @@ limits and the collision rows at that configuration, the cost pulling towards th
 solved from random restarts that place the base around the target (facing it, at arm's length)
 with random arm joints (the planner solves all restarts of all grasps in one vmapped call). Trajectory seeds interpolate linearly
 from the start through the pre-pick, pick, pre-place and place configurations, plus Gaussian
-noise off them. A pre-pose is its pose moved by a translation at the same orientation, so its
+noise off them; where the straight line of the base between two anchors crosses furniture (a
+table between the pick and the shelf, say), the free waypoints between them take the base
+around it instead (``BaseRouter``: the shortest path around the furniture's floor footprints,
+inflated by the base's reach; the solver only pushes a seed out of a shallow collision, and a
+base seeded through a table top stays stuck in it). A pre-pose is its pose moved by a translation at the same orientation, so its
 configuration is the pose's IK solution with the base and the arm lift moved by that translation
 (``translated``): every pose equality of a seed holds from the start, and the solver works on
 the collisions and the tilt.
@@ -13,8 +17,11 @@ the collisions and the tilt.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
+from .collision import Obstacles
 from .kinematics import Robot
 
 REACH = (0.45, 0.75)
@@ -75,15 +82,203 @@ def wrap_near(angle: np.ndarray, reference: float) -> np.ndarray:
     return reference + (np.asarray(angle) - reference + np.pi) % (2 * np.pi) - np.pi
 
 
+FOOTPRINT_INFLATION = 0.32
+"""How far the base centre keeps off a furniture footprint in a seed [m]: the base column's far
+corner is 0.26 m from it, plus room for the solver's margin."""
+ROBOT_HEIGHT = 1.4
+"""Furniture entirely above this [m] (or within 2 cm of the floor) does not block the base."""
+
+
+class BaseRouter:
+    """Shortest base paths in the floor plane around the furniture of a scene: every obstacle
+    (boxes, not planes) that spans the robot's height, projected to the floor as a rectangle
+    and inflated by ``FOOTPRINT_INFLATION``; the paths run through the rectangles' corners (a
+    visibility graph). A footprint that holds either end of a path is ignored for it (the base
+    at the pick reaches under a table top)."""
+
+    def __init__(self, obstacles: Obstacles, inflation: float = FOOTPRINT_INFLATION):
+        self.frames = []  # (centre (2,), axes (2, 2) rows u and v, half extents (2,))
+        center, rot, half = (
+            np.asarray(x, float) for x in (obstacles.center, obstacles.rot, obstacles.half)
+        )
+        radius, plane, active = (
+            np.asarray(x) for x in (obstacles.radius, obstacles.is_plane, obstacles.active)
+        )
+        signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
+        for o in range(len(center)):
+            if plane[o] or not active[o]:
+                continue
+            corners = center[o] + (signs * half[o]) @ rot[o].T  # (8, 3)
+            low, high = corners[:, 2].min() - radius[o], corners[:, 2].max() + radius[o]
+            if high < 0.02 or low > ROBOT_HEIGHT:
+                continue
+            x_axis = rot[o][:2, 0]
+            if np.linalg.norm(x_axis) < 1e-6:
+                x_axis = rot[o][:2, 1]
+            u = x_axis / np.linalg.norm(x_axis)
+            axes = np.array([u, [-u[1], u[0]]])
+            flat = corners[:, :2] - center[o][:2]
+            extent = np.abs(flat @ axes.T).max(axis=0) + radius[o] + inflation
+            self.frames.append((center[o][:2], axes, extent))
+        nodes = []
+        for c, axes, extent in self.frames:
+            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1)):
+                nodes.append(c + (np.array([sx, sy]) * extent * 1.001) @ axes)
+        self.nodes = np.array([n for n in nodes if not self._inside_any(n)]).reshape(-1, 2)
+        m = len(self.nodes)
+        self.edges = np.full((m, m), np.inf)
+        for i in range(m):
+            for j in range(i + 1, m):
+                if self._clear(self.nodes[i], self.nodes[j], ()):
+                    self.edges[i, j] = self.edges[j, i] = np.linalg.norm(
+                        self.nodes[i] - self.nodes[j]
+                    )
+
+    def _inside(self, k: int, p: np.ndarray) -> bool:
+        c, axes, extent = self.frames[k]
+        return bool(np.all(np.abs(axes @ (p - c)) < extent))
+
+    def _inside_any(self, p: np.ndarray) -> bool:
+        return any(self._inside(k, p) for k in range(len(self.frames)))
+
+    def _clear(self, a: np.ndarray, b: np.ndarray, ignore) -> bool:
+        """Whether the segment a-b misses every footprint (but those in ``ignore``)."""
+        for k, (c, axes, extent) in enumerate(self.frames):
+            if k in ignore:
+                continue
+            p, d = axes @ (a - c), axes @ (b - a)
+            lo, hi = 0.0, 1.0  # Liang-Barsky against the box [-extent, extent]
+            for i in range(2):
+                if abs(d[i]) < 1e-12:
+                    if abs(p[i]) >= extent[i]:
+                        break
+                    continue
+                t0, t1 = sorted(((-extent[i] - p[i]) / d[i], (extent[i] - p[i]) / d[i]))
+                lo, hi = max(lo, t0), min(hi, t1)
+                if lo >= hi:
+                    break
+            else:
+                return False
+        return True
+
+    def _out_of(self, p: np.ndarray) -> np.ndarray:
+        """``p`` moved out of the footprints that hold it, each time to the nearest side."""
+        for _ in range(3):
+            holding = [k for k in range(len(self.frames)) if self._inside(k, p)]
+            if not holding:
+                break
+            c, axes, extent = self.frames[holding[0]]
+            local = axes @ (p - c)
+            i = int(np.argmin(extent - np.abs(local)))
+            local[i] = np.copysign(extent[i] * 1.001, local[i])
+            p = c + local @ axes
+        return p
+
+    def route(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The corners (K, 2) of the shortest path from ``a`` to ``b`` (2,) around the
+        footprints, ends excluded; none where the straight line is clear or no path is found.
+        An end inside a footprint (the base at a pick reaches under a table top) first moves
+        straight out of it."""
+        if self._clear(a, b, ()):
+            return np.zeros((0, 2))
+        a_out, b_out = self._out_of(a), self._out_of(b)
+        ignore = tuple(
+            k for k in range(len(self.frames)) if self._inside(k, a_out) or self._inside(k, b_out)
+        )
+        if self._clear(a_out, b_out, ignore):
+            corners = np.zeros((0, 2))
+        else:
+            corners = self._corners(a_out, b_out, ignore)
+            if corners is None:
+                return np.zeros((0, 2))
+        head = [a_out] if not np.allclose(a_out, a) else []
+        tail = [b_out] if not np.allclose(b_out, b) else []
+        return np.array([*head, *corners, *tail]).reshape(-1, 2)
+
+    def _corners(self, a: np.ndarray, b: np.ndarray, ignore) -> np.ndarray | None:
+        """Dijkstra over the corner nodes from ``a`` to ``b``; None where no path is found."""
+        if not len(self.nodes):
+            return None
+        m = len(self.nodes)
+        reach_a = np.array(
+            [np.linalg.norm(n - a) if self._clear(a, n, ignore) else np.inf for n in self.nodes]
+        )
+        reach_b = np.array(
+            [np.linalg.norm(n - b) if self._clear(n, b, ignore) else np.inf for n in self.nodes]
+        )
+        dist, prev, done = reach_a.copy(), np.full(m, -1), np.zeros(m, bool)
+        for _ in range(m):
+            i = int(np.argmin(np.where(done, np.inf, dist)))
+            if not np.isfinite(dist[i]):
+                break
+            done[i] = True
+            better = dist[i] + self.edges[i] < dist
+            dist[better], prev[better] = dist[i] + self.edges[i][better], i
+        total = dist + reach_b
+        end = int(np.argmin(total))
+        if not np.isfinite(total[end]):
+            return None
+        path = [end]
+        while prev[path[-1]] >= 0:
+            path.append(int(prev[path[-1]]))
+        return self.nodes[path[::-1]]
+
+
+def _along(a: np.ndarray, corners: np.ndarray, b: np.ndarray, count: int) -> np.ndarray:
+    """``count`` points (count, 2) on the polyline a, corners..., b, in order: its corners
+    first (when they fit), the rest splitting the longest legs."""
+    if len(corners) > count:  # too few waypoints for every corner: spread them by length
+        line = np.vstack([a, corners, b])
+        length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
+        at = length[-1] * np.arange(1, count + 1) / (count + 1)
+        return np.stack([np.interp(at, length, line[:, i]) for i in range(2)], axis=1)
+    points = [a, *corners, b]
+    splits = [1] * (len(points) - 1)  # sub-legs per leg
+    for _ in range(count - len(corners)):
+        lengths = [
+            np.linalg.norm(points[i + 1] - points[i]) / splits[i] for i in range(len(splits))
+        ]
+        splits[int(np.argmax(lengths))] += 1
+    out = []
+    for i, n in enumerate(splits):
+        out += [points[i] + (points[i + 1] - points[i]) * k / n for k in range(1, n)]
+        if i < len(splits) - 1:
+            out.append(points[i + 1])  # a corner
+    return np.array(out)
+
+
+def route_bases(
+    seeds: np.ndarray, q_start: np.ndarray, anchor_ts: list[int], router: BaseRouter
+) -> np.ndarray:
+    """The seeds (S, T, N) with the base (x, y: the first two joints) of the free waypoints
+    between consecutive anchors (and between the start and the first anchor) moved onto the
+    router's path between the anchors' bases, where the straight line crosses furniture."""
+    out = np.array(seeds, copy=True)
+    knots = [0, *sorted(anchor_ts)]
+    for s in range(out.shape[0]):
+        for t0, t1 in itertools.pairwise(knots):
+            count = t1 - t0 - 1
+            if count < 1:
+                continue
+            a = (q_start if t0 == 0 else out[s, t0 - 1])[:2]
+            b = out[s, t1 - 1, :2]
+            corners = router.route(a, b)
+            if len(corners):
+                out[s, t0 : t1 - 1, :2] = _along(a, corners, b, count)
+    return out
+
+
 def interpolate_seeds(
     q_start: np.ndarray,
     anchors: list[tuple[int, np.ndarray]],
     num_waypoints: int,
     noise: np.ndarray,
     rng: np.random.Generator,
+    router: BaseRouter | None = None,
 ) -> np.ndarray:
     """Waypoints q_1..q_T (S, T, N): piecewise linear from ``q_start`` through the anchor
-    configurations ``(waypoint, q (S, N))``, plus noise (per-joint std) off the anchors."""
+    configurations ``(waypoint, q (S, N))``, the base routed around furniture (``router``,
+    ``route_bases``), plus noise (per-joint std) off the anchors."""
     count = anchors[0][1].shape[0]
     knots_t = [0] + [t for t, _ in anchors]
     knots_q = [np.broadcast_to(q_start, (count, q_start.shape[0]))] + [q for _, q in anchors]
@@ -98,6 +293,8 @@ def interpolate_seeds(
         frac = 1.0 if t1 == t0 else (t - t0) / (t1 - t0)
         out[:, t - 1] = (1 - frac) * knots_q[k] + frac * knots_q[min(k + 1, len(knots_q) - 1)]
     anchor_ts = {t for t, _ in anchors}
+    if router is not None:
+        out = route_bases(out, q_start, sorted(anchor_ts), router)
     for t in range(1, num_waypoints + 1):
         if t not in anchor_ts:
             out[:, t - 1] += rng.normal(0.0, 1.0, size=(count, q_start.shape[0])) * noise
