@@ -346,7 +346,9 @@ class RayEngine:
     process (``ray.init`` before the run; started locally otherwise). ``workers``: actors
     (default: the cluster's CPUs, or GPUs, over what each actor takes); ``cpus_per_worker`` and
     ``gpus_per_worker``: Ray resources of each actor (default: 1 GPU each with
-    ``device="gpu"``; a fraction shares a GPU, JAX then takes that fraction of its memory)."""
+    ``device="gpu"``; a fraction shares a GPU, JAX then takes that fraction of its memory).
+    ``run`` tells ``progress`` of Ray's start, of the actors' and of the chunks left (the phases
+    of a chunk being planned stay in its actor's process)."""
 
     name = "ray"
 
@@ -404,6 +406,7 @@ class RayEngine:
             return
         started_here = False
         if not ray.is_initialized():
+            progress("start", f"Ray ({self.address or 'local'})")
             options = dict(logging_level=logging.WARNING, log_to_driver=False)
             with warnings.catch_warnings():  # JAX warns of any fork; Ray's fork execs at once
                 warnings.filterwarnings("ignore", r"os\.fork\(\) was called", RuntimeWarning)
@@ -428,6 +431,7 @@ class RayEngine:
         actors = []
         try:
             count = self._actors_wanted(ray, len(chunks))
+            progress("start", f"{count} Ray worker(s), each compiling its planner")
             x64 = bool(jax.config.jax_enable_x64)
             actors = [actor_class.remote(self.device, x64, env) for _ in range(count)]
             self.started = count
@@ -438,6 +442,7 @@ class RayEngine:
                 pool.submit(lambda a, c: a.plan.remote(c, config_ref, str(out)), chunk)
             failures = []
             while pool.has_next():
+                progress("solve", f"{len(pending)} chunk(s) left on {count} Ray worker(s)")
                 try:
                     results = pool.get_next_unordered()
                 except ray.exceptions.RayError as err:  # an actor died (e.g. out of memory)

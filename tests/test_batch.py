@@ -338,15 +338,25 @@ def test_ray_on_two_local_workers_gives_the_same_plans(first_run, tmp_path):
             ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
         except Exception as err:  # only the sandbox's refusal to start Ray skips the test
             pytest.skip(f"Ray cannot start here: {type(err).__name__}: {err}")
+    told = []
+
+    class Recorded(BatchProgress):
+        def __call__(self, phase, message=""):
+            told.append((phase, message))
+
     try:
         engine = RayEngine(workers=2)
         out = tmp_path / "out"
+        specs = read_tasks([tasks])
         summary = run_batch(
-            read_tasks([tasks]), out, num_seeds=SEEDS, batch_size=BATCH, config=CONFIG,
-            engine=engine,
+            specs, out, num_seeds=SEEDS, batch_size=BATCH, config=CONFIG, engine=engine,
+            progress=Recorded(len(specs), quiet=True),
         )  # fmt: skip
     finally:
         ray.shutdown()
+    # the progress bar's phases come from the engine: the actors started, the chunks left
+    assert ("start", "2 Ray worker(s), each compiling its planner") in told
+    assert any(phase == "solve" and "left on 2 Ray worker(s)" in text for phase, text in told)
     local = json.loads((out_local / "summary.json").read_text())
     assert summary["options"]["engine"] == "ray" and summary["options"]["workers"] == 2
     rows = [
