@@ -136,12 +136,6 @@ class ExecutionConfig:
     """The timing's velocity and acceleration limits: the robot's planner limits times this."""
 
 
-LAYERS = {
-    "problem": ProblemConfig,
-    "seeding": SeedingConfig,
-    "verification": VerificationConfig,
-    "execution": ExecutionConfig,
-}
 _FLAT: dict[str, tuple[str | None, str]] = {
     **{f.name: ("problem", f.name) for f in dataclasses.fields(ProblemConfig)},
     **{f.name: ("seeding", f.name) for f in dataclasses.fields(SeedingConfig)},

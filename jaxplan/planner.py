@@ -385,7 +385,7 @@ def solve_stacked(
         groups.setdefault(_signature(b, solver), []).append(i)
     results: list = [None] * len(batches)
     for members in groups.values():
-        found = _solve_group(
+        found = solve_group(
             robot, [batches[i] for i in members], [seeds[i] for i in members], solver, mesh,
             progress,
         )  # fmt: skip
@@ -394,7 +394,7 @@ def solve_stacked(
     return results
 
 
-def _solve_group(robot, batches, seeds, solver, mesh, progress) -> list[SolveResult]:
+def solve_group(robot, batches, seeds, solver, mesh, progress) -> list[SolveResult]:
     """One compiled call over tasks of one problem structure."""
     batch = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *batches)
     count, steps = sum(len(s) for s in seeds), seeds[0].shape[1]

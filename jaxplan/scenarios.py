@@ -33,6 +33,7 @@ import numpy as np
 from .assets import PLANNING_JOINTS
 from .errors import ConfigurationError, SceneError
 from .grasps import PRE_PLACE_LIFT, Grasp, default_hand, grasp_candidates
+from .kinematics import mat_to_quat, yaw_quat
 from .scene import Scene, default_scene
 
 
@@ -53,10 +54,6 @@ class ScenarioRanges:
     """Shift of the shelf away from / towards the robot [m]."""
     gap: float = 0.04
     """Smallest gap between two objects' bounding circles [m]."""
-
-
-def _yaw_quat(yaw: float) -> np.ndarray:
-    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
 
 def _footprint_radius(model: mujoco.MjModel, body: int) -> float:
@@ -114,7 +111,7 @@ def random_scene(
             raise ConfigurationError(f"could not place {name!r} without overlap (seed {seed})")
         placed.append((xy, radius))
         qpos[adr : adr + 2] = xy
-        qpos[adr + 3 : adr + 7] = _yaw_quat(yaw)
+        qpos[adr + 3 : adr + 7] = yaw_quat(yaw)
     return dataclasses.replace(base, model=model, qpos_start=qpos)
 
 
@@ -719,10 +716,8 @@ class _Checker:
     def with_object(self, qpos: np.ndarray, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """``qpos`` with the pick object at (pos, rot)."""
         q = qpos.copy()
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot).ravel())
         q[self.pick_adr : self.pick_adr + 3] = pos
-        q[self.pick_adr + 3 : self.pick_adr + 7] = quat
+        q[self.pick_adr + 3 : self.pick_adr + 7] = mat_to_quat(rot)
         return q
 
 
@@ -887,9 +882,9 @@ def _build(base: Scene, layout: _Layout, sample: _Sample, names, placed) -> Scen
     """The task: the base scene's model copied, furniture, place target and start state moved."""
     model = copy.deepcopy(base.model)
     model.body_pos[layout.table, :2] = sample.table_xy
-    model.body_quat[layout.table] = _yaw_quat(sample.table_yaw)
+    model.body_quat[layout.table] = yaw_quat(sample.table_yaw)
     model.body_pos[layout.shelf, :2] = sample.shelf_xy
-    model.body_quat[layout.shelf] = _yaw_quat(sample.shelf_yaw)
+    model.body_quat[layout.shelf] = yaw_quat(sample.shelf_yaw)
     rack = layout.racks[sample.rack]
     model.site_pos[layout.site] = [
         *rack.center,
@@ -904,7 +899,7 @@ def _build(base: Scene, layout: _Layout, sample: _Sample, names, placed) -> Scen
     for name, (xy, yaw) in zip(names, placed, strict=True):
         adr = int(model.jnt_qposadr[model.body_jntadr[model.body(name).id]])
         qpos[adr : adr + 3] = [*(sample.table_xy + turn @ xy), top + layout.lowest[name]]
-        qpos[adr + 3 : adr + 7] = _yaw_quat(sample.table_yaw + yaw)
+        qpos[adr + 3 : adr + 7] = yaw_quat(sample.table_yaw + yaw)
     return dataclasses.replace(base, model=model, qpos_start=qpos, pick_object=sample.pick)
 
 

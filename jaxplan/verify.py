@@ -18,7 +18,7 @@ import numpy as np
 
 from .contacts import Allowed
 from .grasps import Grasp
-from .kinematics import joint_values
+from .kinematics import joint_values, mat_to_quat
 from .problem import rotation_log
 from .task import Task
 
@@ -89,9 +89,7 @@ class _Checker:
             p_palm, r_palm = data.xpos[self.palm], data.xmat[self.palm].reshape(3, 3)
             p, r = palm_T_object
             data.qpos[self.obj_adr : self.obj_adr + 3] = p_palm + r_palm @ p
-            quat = np.zeros(4)
-            mujoco.mju_mat2Quat(quat, (r_palm @ r).reshape(-1))
-            data.qpos[self.obj_adr + 3 : self.obj_adr + 7] = quat
+            data.qpos[self.obj_adr + 3 : self.obj_adr + 7] = mat_to_quat(r_palm @ r)
         mujoco.mj_kinematics(model, data)
         mujoco.mj_collision(model, data)
 

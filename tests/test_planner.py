@@ -14,7 +14,7 @@ def test_tasks_of_different_structures_are_solved_in_separate_calls(monkeypatch)
         calls.append([b["x"].shape for b in batches])
         return [{"task": b["id"]} for b in batches]
 
-    monkeypatch.setattr(planner, "_solve_group", fake_group)
+    monkeypatch.setattr(planner, "solve_group", fake_group)
     shapes = [(2, 113), (2, 113), (2, 129), (2, 113), (2, 129)]
     batches = [{"x": np.zeros(s), "id": np.full(2, i)} for i, s in enumerate(shapes)]
     seeds = [np.zeros((2, 10, 8))] * len(batches)
