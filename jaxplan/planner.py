@@ -70,6 +70,13 @@ def lift_waypoints(shape) -> dict[str, int | None]:
     return {"one-step": one, "place": place}
 
 
+def ik_waypoints(shape) -> int:
+    """Waypoints of an IK problem: the pose alone, or (``pre_poses``) its pre-pose and the
+    pose, solved together so that both configurations are clear (a pre-pose moved back from a
+    clear pose can drive the base into a table leg)."""
+    return 2 if shape.pre_poses else 1
+
+
 def trajectory_problems(
     task: Task, grasp: Grasp, config: PlanConfig, q_start: np.ndarray, mode: str
 ) -> dict[str, PlanningProblem]:
@@ -87,12 +94,13 @@ def trajectory_problems(
     T, p, T2 = shape.num_waypoints, shape.pick_waypoint, shape.two_step_waypoints
     pre = shape.pre_poses
     lift = lift_waypoints(shape)
+    K = ik_waypoints(shape)
     problems = {
-        "ik_pick": build_problem(robot, spheres, obstacles, q_start, 1, [(1, grasp.pick_pos, grasp.pick_rot)],
-                                 interp_points=0, margin=shape.margin, contacts=rules, pick_waypoint=1, **slots),
-        "ik_place": build_problem(robot, spheres, obstacles, q_start, 1, [(1, grasp.place_pos, grasp.place_rot)],
+        "ik_pick": build_problem(robot, spheres, obstacles, q_start, K, pose_targets(grasp, K, None, pre),
+                                 interp_points=0, margin=shape.margin, contacts=rules, pick_waypoint=K, **slots),
+        "ik_place": build_problem(robot, spheres, obstacles, q_start, K, pose_targets(grasp, None, K, pre),
                                   interp_points=0, margin=shape.margin, contacts=rules, carried=carried,
-                                  pick_waypoint=0, place_waypoint=1, **tilt, **slots),
+                                  pick_waypoint=0, place_waypoint=K, **tilt, **slots),
     }  # fmt: skip
     if mode == "one-step":
         problems["one-step"] = build_problem(robot, spheres, obstacles, q_start, T, pose_targets(grasp, p, T, pre, lift["one-step"]),
@@ -122,27 +130,30 @@ def select_problems(items: list[PlanningProblem], index) -> PlanningProblem:
 def ik_solutions(
     task: Task, problems: list[dict], config: PlanConfig, target: str, rng: np.random.Generator
 ) -> tuple[list[np.ndarray], np.ndarray]:
-    """IK solutions of the ``pick`` or ``place`` pose per grasp, cheapest first: the converged
-    ones (the best few if none converged), and how many converged. Every grasp's restarts are
-    solved in one call."""
+    """IK solutions of the ``pick`` or ``place`` pose per grasp, cheapest first, each (K, N)
+    (``ik_waypoints``: with pre-poses the pre-pose's configuration, then the pose's): the
+    converged ones (the best few if none converged), and how many converged. Every grasp's
+    restarts are solved in one call."""
     robot = task.scene.robot
     restarts = config.seeding.ik_restarts
+    pre = config.problem.pre_poses
     starts = []
     for grasp in task.grasps:
-        pos, rot = (
-            (grasp.pick_pos, grasp.pick_rot)
+        pos, rot, pre_pos = (
+            (grasp.pick_pos, grasp.pick_rot, grasp.pre_pick_pos)
             if target == "pick"
-            else (grasp.place_pos, grasp.place_rot)
+            else (grasp.place_pos, grasp.place_rot, grasp.pre_place_pos)
         )
-        starts.append(ik_restarts(robot, pos, rot, restarts, rng, float(task.scene.q_start[2])))
+        q = ik_restarts(robot, pos, rot, restarts, rng, float(task.scene.q_start[2]))
+        starts.append(np.stack([translated(robot, q, pre_pos - pos), q], 1) if pre else q[:, None])
     batch = select_problems(
         [probs[f"ik_{target}"] for probs in problems],
         np.repeat(np.arange(len(problems)), restarts),
     )
     result = _solve_seeds(
-        robot, batch, jnp.asarray(np.concatenate(starts))[:, None], config.seeding.ik_solver
+        robot, batch, jnp.asarray(np.concatenate(starts)), config.seeding.ik_solver
     )
-    q_all = np.asarray(result.waypoints[:, 0])
+    q_all = np.asarray(result.waypoints)
     ok_all = np.asarray(result.status) == Status.CONVERGED
     cost_all = np.asarray(result.cost)
     out, counts = [], []
@@ -157,19 +168,19 @@ def ik_solutions(
 
 
 def _pairs(sols_a, sols_b, grasp_of_seed, rng, yaw0, nearest: int | None = 3):
-    """Per seed, a pick solution of its grasp at random and, for it, one of the ``nearest``
-    place solutions closest in the arm joints: the seed's carrying segment then turns the
+    """Per seed, a pick solution (K, N) of its grasp at random and, for it, one of the
+    ``nearest`` place solutions closest in the arm joints (of the poses, the last of the K): the seed's carrying segment then turns the
     wrist as little as it can (an interpolation between far-apart wrist solutions turns the
     carried object over on the way); ``nearest=None``: any place solution, at random."""
-    a = np.stack([sols_a[g][rng.integers(len(sols_a[g]))] for g in grasp_of_seed])
-    a[:, 2] = wrap_near(a[:, 2], yaw0)
-    b = np.empty_like(a)
+    a = np.stack([sols_a[g][rng.integers(len(sols_a[g]))] for g in grasp_of_seed])  # (S, K, N)
+    a[..., 2] = wrap_near(a[..., 2], yaw0)
+    b = np.empty((len(a), *np.shape(sols_b[grasp_of_seed[0]])[1:]))
     for i, g in enumerate(grasp_of_seed):
         options = np.array(sols_b[g])
-        gap = np.linalg.norm(options[:, 3:] - a[i, 3:], axis=1)
+        gap = np.linalg.norm(options[:, -1, 3:] - a[i, -1, 3:], axis=1)
         near = np.argsort(gap, kind="stable")[: nearest or len(options)]
         b[i] = options[near[rng.integers(len(near))]]
-    b[:, 2] = wrap_near(b[:, 2], a[:, 2])
+    b[..., 2] = wrap_near(b[..., 2], a[:, -1:, 2])
     return a, b
 
 
@@ -192,7 +203,7 @@ class Prepared:
     grasp_of_seed: np.ndarray
     """(S,) the grasp each seed plans for."""
     places: list[np.ndarray]
-    """Place IK solutions per grasp (cheapest first)."""
+    """Place IK solutions per grasp (cheapest first), each (K, N) (``ik_solutions``)."""
     seeds: np.ndarray
     """(S, T, 8) seed waypoints of the first solve."""
     rng: np.random.Generator
@@ -331,24 +342,30 @@ def pose_anchors(
     lift_at: int | None = None,
 ) -> list[tuple[int, np.ndarray]]:
     """The seed configurations at the pose waypoints (``pose_targets``' layout): the pick and
-    place IK solutions (S, N), each preceded by its pre-pose, and the post-grasp pose at
-    ``lift_at`` (the solutions moved by the poses' translations, ``seeds.translated``; the
-    post-grasp pose from ``q_pick``, which for the two-step place plan is where it starts)."""
+    place IK solutions (S, K, N) (``ik_solutions``: each pose's pre-pose first when K = 2),
+    and the post-grasp pose at ``lift_at`` (the pick solution moved by its translation,
+    ``seeds.translated``; ``q_pick`` is where the two-step place plan starts). A pre-pose that
+    IK did not solve (K = 1) is its pose's solution translated likewise."""
     anchors = []
     if pick is not None:
         if pre_poses and pick >= 2:
             offset = np.stack([g.pre_pick_pos - g.pick_pos for g in grasps])
-            anchors.append((pick - 1, _translated_each(robot, q_pick, offset)))
-        anchors.append((pick, q_pick))
+            anchors.append((pick - 1, _pre_pose(robot, q_pick, offset)))
+        anchors.append((pick, q_pick[:, -1]))
     if lift_at is not None:
         offset = np.stack([g.post_pick_pos - g.pick_pos for g in grasps])
-        anchors.append((lift_at, _translated_each(robot, q_pick, offset)))
+        anchors.append((lift_at, _translated_each(robot, q_pick[:, -1], offset)))
     if place is not None:
         if pre_poses and place - 1 > (pick or 0):
             offset = np.stack([g.pre_place_pos - g.place_pos for g in grasps])
-            anchors.append((place - 1, _translated_each(robot, q_place, offset)))
-        anchors.append((place, q_place))
+            anchors.append((place - 1, _pre_pose(robot, q_place, offset)))
+        anchors.append((place, q_place[:, -1]))
     return anchors
+
+
+def _pre_pose(robot, q: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """The pre-pose configurations of IK solutions (S, K, N): IK's own where it solved them."""
+    return q[:, 0] if q.shape[1] == 2 else _translated_each(robot, q[:, -1], offsets)
 
 
 def _translated_each(robot, q: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -479,10 +496,10 @@ def place_candidates(
         g = int(p.grasp_of_seed[c])
         p.grasp_of_seed = np.full(num_seeds, g)
         q_mid = np.asarray(first.waypoints[c, -1])
-        _, q_place = _pairs({g: q_mid[None]}, p.places, np.full(num_seeds, g), p.rng, float(q_mid[2]),
-                            _nearest(config))  # fmt: skip
+        _, q_place = _pairs({g: q_mid[None, None]}, p.places, np.full(num_seeds, g), p.rng,
+                            float(q_mid[2]), _nearest(config))  # fmt: skip
         grasps = [p.task.grasps[g]] * num_seeds
-        anchors = pose_anchors(robot, grasps, np.broadcast_to(q_mid, q_place.shape), q_place,
+        anchors = pose_anchors(robot, grasps, np.broadcast_to(q_mid, (num_seeds, 1, len(q_mid))), q_place,
                                None, T2, config.problem.pre_poses,
                                lift_waypoints(config.problem)["place"])  # fmt: skip
         noise = np.asarray(config.seeding.noise)

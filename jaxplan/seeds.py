@@ -9,10 +9,11 @@ noise off them; where the straight line of the base between two anchors crosses 
 table between the pick and the shelf, say), the free waypoints between them take the base
 around it instead (``BaseRouter``: the shortest path around the furniture's floor footprints,
 inflated by the base's reach; the solver only pushes a seed out of a shallow collision, and a
-base seeded through a table top stays stuck in it). A pre-pose is its pose moved by a translation at the same orientation, so its
-configuration is the pose's IK solution with the base and the arm lift moved by that translation
-(``translated``): every pose equality of a seed holds from the start, and the solver works on
-the collisions and the tilt.
+base seeded through a table top stays stuck in it). A pre-pose is its pose moved by a
+translation at the same orientation; the planner's IK solves each pose together with its
+pre-pose (a two-waypoint problem, restarted from the pose's guess and that guess moved by the
+translation, ``translated``), so every pose equality of a seed holds from the start, both
+configurations are clear, and the solver works on the collisions between them and the tilt.
 """
 
 from __future__ import annotations
