@@ -76,10 +76,10 @@ class ProblemConfig:
     carried_spheres: int = 16
     """The carried object's spheres are padded (repeated) to a multiple of this, so that
     objects of different shapes share one compiled problem."""
-    obstacle_slots: int = 8
+    obstacle_slots: int = 24
     """The scene's obstacles are padded (with inactive ones) to a multiple of this, so that
-    scenes with other obstacles (a perceived scene, another scene file) share one compiled
-    problem."""
+    scenes with other obstacles share one compiled problem: the default scene has 18, its
+    perceived model 9, both plan in 24 slots."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -210,10 +210,11 @@ def test_mujoco_sees_a_collision_the_verifier_must_reject(scene):
     assert any("contact" in p for p in report.problems)
 
 
-def test_planning_on_the_perceived_scene_succeeds_on_the_real_one(scene, tmp_path):
+def test_planning_on_the_perceived_scene_succeeds_on_the_real_one(plans, scene, tmp_path):
     """End to end through the command line: ``jaxplan plan --perceive`` senses (noisy depth),
     models (segmentation, box fits), plans on that model, verifies on the real geometry and
-    executes the candidates in a simulation of the real scene."""
+    executes the candidates in a simulation of the real scene; in the solver compiled for the
+    real scene (9 perceived obstacles and 18 real ones share the obstacle slots)."""
     import json
 
     from jaxplan import cli
@@ -221,7 +222,10 @@ def test_planning_on_the_perceived_scene_succeeds_on_the_real_one(scene, tmp_pat
 
     task = perceived_task(scene, seed=0)  # what the command plans on (its --seed is 0)
     assert task.truth is not None and task.pick_support != task.truth.pick_support
+    assert len(task.obstacles) != len(task.truth.obstacles)
+    compiled = planner.solve_seeds._cache_size()
     assert cli.main(["plan", "--perceive", "--seeds", str(SEEDS), "--out", str(tmp_path)]) == 0
+    assert planner.solve_seeds._cache_size() == compiled  # no new solver program
     record = json.loads((tmp_path / "plan.json").read_text())
     assert record["perceived"] and record["status"] == "success"
     plan_file.validate(record)
