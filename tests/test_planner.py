@@ -33,7 +33,7 @@ def test_ik_solves_each_pose_with_its_pre_pose_both_clear_in_mujoco(scene):
     from jaxplan.kinematics import joint_values
     from jaxplan.task import resolve_task
 
-    config = PlanConfig().replace(ik_restarts=8, grasps=2)
+    config = PlanConfig()  # the default shapes: the pipeline tests' compiled IK
     task = planner.fixed_shapes(resolve_task(scene), config)
     problems = [
         planner.trajectory_problems(task, g, config, scene.q_start, "one-step") for g in task.grasps
