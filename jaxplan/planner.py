@@ -167,25 +167,27 @@ def ik_solutions(
     return out, np.array(counts)
 
 
-def _pairs(sols_a, sols_b, grasp_of_seed, rng, yaw0, nearest: int | None = 3):
+def pair_solutions(sols_a, sols_b, grasp_of_seed, rng, yaw0, nearest: int | None = 3):
     """Per seed, a pick solution (K, N) of its grasp at random and, for it, one of the
     ``nearest`` place solutions closest in the arm joints (of the poses, the last of the K): the seed's carrying segment then turns the
     wrist as little as it can (an interpolation between far-apart wrist solutions turns the
     carried object over on the way); ``nearest=None``: any place solution, at random."""
     a = np.stack([sols_a[g][rng.integers(len(sols_a[g]))] for g in grasp_of_seed])  # (S, K, N)
-    a[..., 2] = wrap_near(a[..., 2], yaw0)
+    a[:, -1, 2] = wrap_near(a[:, -1, 2], yaw0)
+    a[:, :-1, 2] = wrap_near(a[:, :-1, 2], a[:, -1:, 2])  # a pre-pose's yaw near its pose's
     b = np.empty((len(a), *np.shape(sols_b[grasp_of_seed[0]])[1:]))
     for i, g in enumerate(grasp_of_seed):
         options = np.array(sols_b[g])
         gap = np.linalg.norm(options[:, -1, 3:] - a[i, -1, 3:], axis=1)
         near = np.argsort(gap, kind="stable")[: nearest or len(options)]
         b[i] = options[near[rng.integers(len(near))]]
-    b[..., 2] = wrap_near(b[..., 2], a[:, -1:, 2])
+    b[:, -1, 2] = wrap_near(b[:, -1, 2], a[:, -1, 2])
+    b[:, :-1, 2] = wrap_near(b[:, :-1, 2], b[:, -1:, 2])
     return a, b
 
 
 def _nearest(config: PlanConfig) -> int | None:
-    """``_pairs``' ``nearest`` for ``config.seeding.pairing``."""
+    """``pair_solutions``' ``nearest`` for ``config.seeding.pairing``."""
     pairing = choose("pairing", config.seeding.pairing, ("nearest", "random"))
     return {"nearest": 3, "random": None}[pairing]
 
@@ -295,7 +297,9 @@ def prepare(
     places, place_ok = ik_solutions(task, problems, config, "place", rng)
     places = [np.array(q) for q in places]
     grasp_of_seed = seed_grasps(pick_ok, place_ok, num_seeds, rng)
-    q_pick, q_place = _pairs(picks, places, grasp_of_seed, rng, float(q0[2]), _nearest(config))
+    q_pick, q_place = pair_solutions(
+        picks, places, grasp_of_seed, rng, float(q0[2]), _nearest(config)
+    )
     noise = np.asarray(config.seeding.noise)
     shape = config.problem
     grasps = [task.grasps[g] for g in grasp_of_seed]
@@ -496,7 +500,7 @@ def place_candidates(
         g = int(p.grasp_of_seed[c])
         p.grasp_of_seed = np.full(num_seeds, g)
         q_mid = np.asarray(first.waypoints[c, -1])
-        _, q_place = _pairs({g: q_mid[None, None]}, p.places, np.full(num_seeds, g), p.rng,
+        _, q_place = pair_solutions({g: q_mid[None, None]}, p.places, np.full(num_seeds, g), p.rng,
                             float(q_mid[2]), _nearest(config))  # fmt: skip
         grasps = [p.task.grasps[g]] * num_seeds
         anchors = pose_anchors(robot, grasps, np.broadcast_to(q_mid, (num_seeds, 1, len(q_mid))), q_place,

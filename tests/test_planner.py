@@ -75,3 +75,20 @@ def test_ik_solves_each_pose_with_its_pre_pose_both_clear_in_mujoco(scene):
                         assert k == 1 and other == obj and mine in hand, (target, k, c.dist)
                     checked += 1
     assert checked > 4
+
+
+def test_a_pre_pose_keeps_the_yaw_of_its_pose_across_the_wrap():
+    """IK solutions whose pose and pre-pose headings straddle +-pi from the reference (the same
+    heading, 2 pi apart as numbers) are paired with the pre-pose's yaw next to its pose's: the
+    seed does not spin the base a full turn between them."""
+    yaw0 = 0.0
+    pick = np.zeros((1, 2, 8))
+    pick[0, :, 2] = [np.pi + 0.01, np.pi - 0.01]  # pre-pose, pose: 0.02 rad apart
+    place = np.zeros((1, 2, 8))
+    place[0, :, 2] = [-np.pi + 0.01, np.pi - 0.02]
+    rng = np.random.default_rng(0)
+    a, b = planner.pair_solutions({0: pick}, {0: place}, np.zeros(3, int), rng, yaw0)
+    assert np.all(np.abs(a[:, 0, 2] - a[:, 1, 2]) < 0.1)
+    assert np.all(np.abs(b[:, 0, 2] - b[:, 1, 2]) < 0.1)
+    assert np.all(np.abs(b[:, 1, 2] - a[:, 1, 2]) < 0.1)  # the place near the pick
+    assert np.all(np.abs(a[:, 1, 2] - yaw0) <= np.pi)
