@@ -80,14 +80,17 @@ def test_interrupted_plan_says_what_it_kept(tmp_path):
     (out / "plan.json").write_text('{"earlier": true}')
     env = {**os.environ, "JAXPLAN_NO_CACHE": "1"}
 
-    def terminal_ctrl_c():  # in the child: Ctrl-C as from a terminal, whatever pytest passes on
-        signal.signal(signal.SIGINT, signal.SIG_DFL)
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-
+    # the child takes Ctrl-C as from a terminal, whatever this process passes on (no
+    # preexec_fn: a fork of this multithreaded JAX process warns)
+    child = (
+        "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT}); "
+        f"sys.argv = ['jaxplan', 'plan', '-v', '--seeds', '2', '--out', {str(out)!r}]; "
+        "runpy.run_module('jaxplan.cli', run_name='__main__')"
+    )
     proc = subprocess.Popen(
-        [sys.executable, "-m", "jaxplan.cli", "plan", "-v", "--seeds", "2", "--out", str(out)],
+        [sys.executable, "-c", child],
         stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
-        preexec_fn=terminal_ctrl_c,
     )  # fmt: skip
     seen = []
     for line in proc.stderr:
