@@ -22,6 +22,7 @@ written is kept.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import os
@@ -178,25 +179,35 @@ def _prepare_custom_calls() -> None:
     jax.jit(jnp.linalg.solve).lower(np.eye(2, dtype=np.float32), np.ones(2, dtype=np.float32))
 
 
+@contextlib.contextmanager
+def _past_jax_cache():
+    """Compile past JAX's own persistent cache: an executable that JAX's cache hands back
+    serialises without its compiled functions on a CPU, and the next process to load it fails
+    ("Function ... not found"). JAX decides once per process whether its cache is used, so it
+    cannot be switched off here; instead nothing is written to it meanwhile (its minimum
+    compile time is read at each write), and the program's own module name
+    (``jit_stored_program``) is one that nothing else compiles, so JAX's cache never holds it."""
+    minimum = jax.config.jax_persistent_cache_min_compile_time_secs
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", float("inf"))
+    try:
+        yield
+    finally:
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", minimum)
+
+
 def _compile(fn: Callable, in_tree, leaves: list, path: Path):
     """Trace and compile ``fn`` on flat arguments, store it at ``path`` (best effort)."""
     result_tree = []
 
-    def flat(*xs):
+    def stored_program(*xs):
         out = fn(*jax.tree_util.tree_unflatten(in_tree, xs))
         out_leaves, tree = jax.tree_util.tree_flatten(out)
         result_tree.append(tree)
         return tuple(out_leaves)
 
-    lowered = jax.jit(flat).lower(*leaves)
-    # compiled afresh: an executable that JAX's own cache handed back serialises without its
-    # compiled functions on a CPU (loading it then fails with "Function ... not found")
-    cached = jax.config.jax_enable_compilation_cache
-    jax.config.update("jax_enable_compilation_cache", False)
-    try:
+    lowered = jax.jit(stored_program).lower(*leaves)
+    with _past_jax_cache():
         executable = lowered.compile()
-    finally:
-        jax.config.update("jax_enable_compilation_cache", cached)
     events["compiled"] += 1
     try:
         from jax.experimental import serialize_executable

@@ -22,8 +22,11 @@ PROGRAM = textwrap.dedent(
     """
     import json, sys
     import jax, jax.numpy as jnp, numpy as np
-    from jaxplan import program_store
+    from jaxplan import compile_cache, program_store
     from jaxplan.solver import SolverConfig
+
+    compile_cache.enable()  # as plan() does: JAX's own cache on as well
+    jnp.zeros(3).block_until_ready()  # JAX decides once per process whether its cache is used
 
     @jax.jit
     def program(config, a, b):
@@ -69,6 +72,22 @@ def test_a_second_process_loads_the_program_and_gets_the_same_result(tmp_path):
     assert third["events"] == {"compiled": 1}
     assert "not loaded" in log
     assert third["x"] == first["x"]
+
+
+def test_a_program_compiled_again_beside_jax_own_cache_is_stored_whole(tmp_path):
+    # The stored file is gone but JAX's own persistent cache (on in the same folder, as plan()
+    # turns it on) has seen the program: an executable JAX's cache hands back serialises without
+    # its compiled functions on a CPU, and the next process failed to run it ("Function ... not
+    # found"). The store compiles its programs past JAX's cache.
+    first, _ = _run(tmp_path)
+    for path in (tmp_path / "programs").glob("*.bin"):
+        path.unlink()
+    second, _ = _run(tmp_path)
+    assert second["events"] == {"compiled": 1}
+    third, _ = _run(tmp_path)
+    assert third["events"] == {"loaded": 1}
+    assert third["x"] == second["x"] == first["x"]
+    assert not list(tmp_path.glob("jit_stored_program-*")), "JAX's cache kept the program"
 
 
 def test_nothing_is_stored_with_the_cache_off(tmp_path):
