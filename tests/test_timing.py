@@ -446,11 +446,12 @@ def test_batch_equals_single_candidates_and_numbers_do_not_recompile(robot, batc
 # --- grasp on the move ----------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("bound", [0.05, 0.0])
+@pytest.mark.parametrize("bound", [0.01, 0.0])
 def test_grasp_speed_bound_slows_the_palm_just_enough(robot, paths, limits, bound):
     w = paths["table_to_shelf"]
     n = 100
-    free = timing.time_parameterize(robot, w)
+    # the same path (a grasp knot shapes it: grasp_knot_tangents) without a speed bound
+    free = timing.time_parameterize(robot, w, grasp_index=PICK, grasp_speed=np.inf)
     bounded = timing.time_parameterize(robot, w, grasp_index=PICK, grasp_speed=bound)
     loose = timing.time_parameterize(robot, w, grasp_index=PICK, grasp_speed=10.0)
 
@@ -462,7 +463,7 @@ def test_grasp_speed_bound_slows_the_palm_just_enough(robot, paths, limits, boun
 
     free_speed, _ = palm_speed_at_pick(free)
     speed, qd = palm_speed_at_pick(bounded)
-    assert free_speed > 0.05  # the bound is active
+    assert free_speed > 0.01  # the bound is active
     assert speed <= bound + 1e-12
     if bound > 0:
         assert speed >= 0.999 * bound  # not slower than needed there
@@ -476,6 +477,34 @@ def test_grasp_speed_bound_slows_the_palm_just_enough(robot, paths, limits, boun
     samples = timing.sample_trajectory(bounded, rate=1000.0)
     assert np.abs(np.asarray(samples.qd) / vlim).max() <= 1.0 + 1e-9
     assert np.abs(np.asarray(samples.qdd) / alim).max() <= 1.0 + 1e-9
+
+
+def test_a_joint_that_turns_at_the_grasp_turns_there_not_beyond(robot, paths):
+    # The lift comes down to the object and goes back up: the natural spline carries it on
+    # below the pick (a closing hand pressing the object into the table); with the grasp knot
+    # it turns at the pick. The joints that keep their direction through the pick follow the
+    # natural spline exactly (each joint's spline is its own).
+    w = np.array(paths["table_to_shelf"])
+    lift = 3
+    w[PICK - 1, lift], w[PICK, lift], w[PICK + 1, lift] = 0.30, 0.10, 0.12
+    knots = np.asarray(timing.path_knots(w))
+    k = PICK * EXECUTION_KNOTS
+    s = np.linspace(k - 1, k + 1, 401)
+    free = unbounded(robot)  # no joint range: the natural spline, but for the grasp knot
+    natural = timing.time_parameterize(robot, knots, limits=free)
+    grasp = timing.time_parameterize(robot, knots, limits=free, grasp_index=k, grasp_speed=np.inf)
+    q_nat = np.asarray(timing.evaluate_spline(natural.spline, s)[0])
+    q_grasp, dq_grasp, _ = (np.asarray(x) for x in timing.evaluate_spline(grasp.spline, s))
+    assert q_nat[:, lift].min() < 0.10 - 0.002  # the natural spline overshoots the pick
+    assert q_grasp[:, lift].min() >= 0.10 - 1e-12
+    np.testing.assert_allclose(dq_grasp[200, lift], 0.0, atol=1e-12)
+    steps_in, steps_out = knots[k] - knots[k - 1], knots[k + 1] - knots[k]
+    kept = steps_in * steps_out > 0
+    assert kept.any()  # the path has a joint that keeps its direction
+    np.testing.assert_allclose(q_grasp[:, kept], q_nat[:, kept], atol=1e-12)
+    dq_nat = np.asarray(timing.evaluate_spline(natural.spline, s)[1])
+    assert np.linalg.norm(dq_grasp[200, kept]) > 0  # still on the move there
+    np.testing.assert_allclose(dq_grasp[200, kept], dq_nat[200, kept], atol=1e-12)
 
 
 def test_stopping_costs_more_than_slowing(robot, paths):
