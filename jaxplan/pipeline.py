@@ -171,19 +171,12 @@ def plan_many(
     ]
     if mode == "one-step":
         candidates = one_step_candidates(preps, mesh, progress)
-        pick_verified = [True] * len(preps)
+        plans = [_finish(p, c, True, progress) for p, c in zip(preps, candidates, strict=True)]
     else:
         # the classical two-step: the pick plan is chosen on its own (the cheapest one that
         # MuJoCo verifies), then every seed plans the place from where it ends
         picks = pick_candidates(preps, mesh, progress)
-        progress("verify", "the pick plans, cheapest first, until one passes")
-        choices = [choose_pick_plan(p, c) for p, c in zip(preps, picks, strict=True)]
-        candidates = place_candidates(preps, picks, [c for c, _ in choices], mesh, progress)
-        pick_verified = [ok for _, ok in choices]
-    plans = [
-        _finish(p, c, verify, progress)
-        for p, c, verify in zip(preps, candidates, pick_verified, strict=True)
-    ]
+        plans = _two_step_places(preps, picks, mesh, progress)
     done = sum(p.success for p in plans)
     progress("done", f"{done} of {len(plans)} task(s) planned")
     return plans
@@ -209,14 +202,58 @@ def plan(
     )[0]  # fmt: skip
 
 
-def choose_pick_plan(p: Prepared, picks: Candidates) -> tuple[int, bool]:
+TWO_STEP_GRASP_TRIES = 3
+"""Two-step: grasps tried, one pick plan each, until the place planned from its end succeeds."""
+
+
+def _two_step_places(preps, picks, mesh, progress) -> list[Plan]:
+    """Two-step, the place: planned from where the chosen pick plan ends (``choose_pick_plan``);
+    where no place plan of that grasp succeeds, from the next verified pick plan of another
+    grasp (at most ``TWO_STEP_GRASP_TRIES`` grasps), as a pick-and-place pipeline does that
+    checks the place before it commits to a grasp (a tall object grasped low may not fit
+    under the board above its rack). A retry plans the place of the tasks that need one,
+    repeated to the batch's task count, so that it runs the compiled call of the first."""
+    pick_grasps = [p.grasp_of_seed.copy() for p in preps]
+    tried: list[set[int]] = [set() for _ in preps]
+    plans: list[Plan | None] = [None] * len(preps)
+    todo = list(range(len(preps)))
+    for attempt in range(TWO_STEP_GRASP_TRIES):
+        choices = {}
+        for i in todo:
+            preps[i].grasp_of_seed = pick_grasps[i].copy()
+            choices[i] = choose_pick_plan(preps[i], picks[i], exclude=tried[i])
+        if attempt:
+            todo = [i for i in todo if choices[i][1]]
+            if not todo:
+                break
+            progress("verify", f"{len(todo)} place(s) failed: the next pick plan, another grasp")
+        else:
+            progress("verify", "the pick plans, cheapest first, until one passes")
+        order = todo + [todo[0]] * (len(preps) - len(todo))
+        found = place_candidates(
+            [preps[i] for i in order], [picks[i] for i in order],
+            [choices[i][0] for i in order], mesh, progress,
+        )  # fmt: skip
+        for i, c in zip(todo, found, strict=False):
+            tried[i].add(int(pick_grasps[i][choices[i][0]]))
+            plans[i] = _finish(preps[i], c, choices[i][1], progress)
+        todo = [i for i in todo if plans[i].best is None and choices[i][1]]
+        if not todo:
+            break
+    return plans
+
+
+def choose_pick_plan(
+    p: Prepared, picks: Candidates, exclude: set[int] = frozenset()
+) -> tuple[int, bool]:
     """Two-step: the seed whose pick plan is executed, chosen as a pick planner on its own
     would: the cheapest converged pick plan that MuJoCo verifies (at most the verification's
-    ``candidates`` are checked), and whether one did; else the cheapest pick plan, converged
-    ones first (the plan then fails: no pick plan to execute)."""
+    ``candidates`` are checked), of a grasp not in ``exclude``, and whether one did; else the
+    cheapest pick plan, converged ones first (the plan then fails: no pick plan to execute)."""
     order, converged = by_cost(picks.result.status, picks.result.cost)
     check = p.config.verification
-    for s in order[converged[order]][: check.candidates]:
+    allowed = ~np.isin(p.grasp_of_seed, list(exclude))
+    for s in order[converged[order] & allowed[order]][: check.candidates]:
         grasp = p.task.grasps[p.grasp_of_seed[s]]
         if verify_trajectory(
             p.task.real,

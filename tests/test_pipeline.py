@@ -9,6 +9,7 @@ import copy
 import dataclasses
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -99,9 +100,33 @@ def test_two_step_chooses_the_cheapest_pick_plan_that_verifies(scene):
 
 def test_two_step_without_a_verified_pick_plan_fails_honestly(scene, monkeypatch):
     """No pick plan verified: nothing is verified or simulated, and the plan is no success."""
-    monkeypatch.setattr(pipeline, "choose_pick_plan", lambda p, first: (0, False))
+    monkeypatch.setattr(
+        pipeline, "choose_pick_plan", lambda p, first, exclude=frozenset(): (0, False)
+    )
     result = plan(scene, mode="two-step", num_seeds=SEEDS, key=0)
     assert not result.success and not result.verified_seeds and not result.simulated_seeds
+
+
+def test_two_step_whose_place_fails_tries_the_pick_plan_of_another_grasp(scene, monkeypatch):
+    """The first grasp's place plans are made to fail (no seed converged): the place is planned
+    again from the cheapest verified pick plan of another grasp, and that plan is returned."""
+    calls = []
+    real = pipeline.place_candidates
+
+    def first_fails(preps, picks, chosen, mesh=None, progress=None):
+        out = real(preps, picks, chosen, mesh, progress)
+        calls.append(int(preps[0].grasp_of_seed[0]))
+        if len(calls) == 1:
+            result = out[0].result
+            failed = dataclasses.replace(result, status=jnp.full_like(result.status, 1))
+            out[0] = dataclasses.replace(out[0], result=failed)
+        return out
+
+    monkeypatch.setattr(pipeline, "place_candidates", first_fails)
+    result = plan(scene, mode="two-step", num_seeds=SEEDS, key=0)
+    assert len(calls) == 2 and calls[0] != calls[1]
+    assert result.success
+    assert set(result.grasp.tolist()) == {calls[1]}
 
 
 def test_select_equals_stacking_one_problem_per_seed(scene):
