@@ -95,16 +95,12 @@ def trajectory_problems(
     pre = shape.pre_poses
     lift = lift_waypoints(shape)
     K = ik_waypoints(shape)
-    # IK with pre-poses checks the straight approach from the pre-pose to the pose as well: a
-    # pre-pose and pose each clear but far apart in the arm joints swing the hand through a
-    # shelf board between them, and the seed's last segment starts 4 cm deep in it
-    approach = dict(interp_points=shape.interp_points if K > 1 else 0, first_checked_segment=1)
     problems = {
         "ik_pick": build_problem(robot, spheres, obstacles, q_start, K, pose_targets(grasp, K, None, pre),
-                                 margin=shape.margin, contacts=rules, pick_waypoint=K, **approach, **slots),
+                                 interp_points=0, margin=shape.margin, contacts=rules, pick_waypoint=K, **slots),
         "ik_place": build_problem(robot, spheres, obstacles, q_start, K, pose_targets(grasp, None, K, pre),
-                                  margin=shape.margin, contacts=rules, carried=carried,
-                                  pick_waypoint=0, place_waypoint=K, **approach, **tilt, **slots),
+                                  interp_points=0, margin=shape.margin, contacts=rules, carried=carried,
+                                  pick_waypoint=0, place_waypoint=K, **tilt, **slots),
     }  # fmt: skip
     if mode == "one-step":
         problems["one-step"] = build_problem(robot, spheres, obstacles, q_start, T, pose_targets(grasp, p, T, pre, lift["one-step"]),

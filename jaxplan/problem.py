@@ -109,13 +109,11 @@ class PlanningProblem:
         return len(self.check_from)
 
 
-def check_points(
-    num_waypoints: int, interp_points: int, first_segment: int = 0
-) -> list[tuple[int, int, float]]:
+def check_points(num_waypoints: int, interp_points: int) -> list[tuple[int, int, float]]:
     """(from, to, alpha) of every check point: each waypoint 1..T, and ``interp_points`` evenly
-    spaced points strictly inside each segment (t, t+1), t = ``first_segment`` .. T-1."""
+    spaced points strictly inside each segment (t, t+1), t = 0..T-1."""
     points = [(t, t, 0.0) for t in range(1, num_waypoints + 1)]
-    for t in range(first_segment, num_waypoints):
+    for t in range(num_waypoints):
         for k in range(interp_points):
             points.append((t, t + 1, (k + 1) / (interp_points + 1)))
     return points
@@ -130,7 +128,6 @@ def build_problem(
     pose_targets: list[tuple[int, np.ndarray, np.ndarray]],
     *,
     interp_points: int = 3,
-    first_checked_segment: int = 0,
     margin: float = 0.01,
     weights: np.ndarray | None = None,
     contacts: ContactRules | None = None,
@@ -149,9 +146,6 @@ def build_problem(
     Args:
         spheres: the robot's sphere model (``Scene.spheres``).
         pose_targets: ``(waypoint, position, rotation)`` palm targets, waypoints in 1..T.
-        interp_points: check points strictly inside each segment (``check_points``), on the
-            segments from ``first_checked_segment`` on (an IK problem's pre-pose and pose: the
-            approach between them, not the jump from the start).
         contacts: the task's contact rule (``jaxplan.contacts``): the pick object (an obstacle
             until it is carried; the hand may touch it on the final approach) and the supports
             the carried object may touch (the pick support right after the pick, the place
@@ -185,7 +179,7 @@ def build_problem(
     for t, _, _ in pose_targets:
         if not 1 <= t <= num_waypoints:
             raise ConfigurationError(f"pose waypoint {t} is outside 1..{num_waypoints}")
-    points = check_points(num_waypoints, interp_points, first_checked_segment)
+    points = check_points(num_waypoints, interp_points)
     base_active = np.asarray(obstacles.active)
     robot_active = np.tile(base_active, (len(points), 1))
     hand_active = robot_active.copy()
