@@ -174,7 +174,8 @@ def plan_many(
         plans = [_finish(p, c, True, progress) for p, c in zip(preps, candidates, strict=True)]
     else:
         # the classical two-step: the pick plan is chosen on its own (the cheapest one that
-        # MuJoCo verifies), then every seed plans the place from where it ends
+        # MuJoCo verifies), then every seed plans the place from where it ends (and from
+        # another grasp's pick plan where no place succeeds)
         picks = pick_candidates(preps, mesh, progress)
         plans = _two_step_places(preps, picks, mesh, progress)
     done = sum(p.success for p in plans)

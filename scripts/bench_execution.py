@@ -264,7 +264,9 @@ def main(argv=None) -> None:
                 "simulated): what no faster grasp on the move can beat; "
                 "ratio_of_means_unbounded_grasp compares it with two-step.",
                 "two-step is the classical pipeline: the cheapest verified pick plan, then the "
-                "place planned from where it ends (jaxplan.planner).",
+                "place planned from where it ends; where that place fails, the same from the "
+                "cheapest verified pick plan of another grasp, at most 3 grasps "
+                "(jaxplan.pipeline).",
                 "planning_time_s is the batch's wall time to verified plans (the tasks of one "
                 "compiled call share it); simulation_time_s is per task.",
             ],
