@@ -3,8 +3,8 @@
 The tasks (``jaxplan.task_file``: JSON, YAML or JSONL files, folders of them, glob patterns)
 are read and checked first: every bad field, unknown name or duplicate task name is reported
 before anything is planned. Each task's scene is then built and its task resolved, and the
-tasks are grouped by their structure (``structure_key``: the robot, the obstacles, the carried
-object's sphere count, mode, seed count and key): a group is planned in chunks
+tasks are grouped by their structure (``structure_key``: the robot, the obstacle slots, the
+carried object's sphere slots, mode, seed count and key): a group is planned in chunks
 of ``batch_size`` tasks, every chunk one ``plan_many`` call (all its tasks' seeds in one
 compiled solve). The chunks of a group larger than ``batch_size`` all have that size (the last
 one is filled up with copies of its last task, whose plans are dropped), so that a group
@@ -137,24 +137,33 @@ _ROBOTS: dict[int, tuple[Any, str]] = {}
 """Robot fingerprints by object id (scenes of one file share their robot)."""
 
 
-def structure_key(scene, mode: str, num_seeds: int, key: int) -> str:
+def structure_key(scene, mode: str, num_seeds: int, key: int, problem=None) -> str:
     """Tasks with the same key are planned together: the same robot (kinematics and limits),
-    obstacles (names and count: they are part of the problem's structure), carried-object
-    sphere count, mode, seed count and planner key; read from the scene, before the task is
-    resolved. The grasp count is not part of it: each seed's problem is gathered from its
-    task's grasps before the solve, so tasks with 6 and 8 grasps stack into the same shapes
+    obstacle slots and carried-object sphere slots (the counts padded as the problems pad them,
+    ``problem``'s ``obstacle_slots`` and ``carried_spheres``, default ``ProblemConfig()``'s: a
+    scene with 19 obstacles shares the default scene's 24 slots, so its compiled program),
+    mode, seed count and planner key; read from the scene, before the task is resolved. The
+    grasp count is not part of it: each seed's problem is gathered from its task's grasps
+    before the solve, so tasks with 6 and 8 grasps stack into the same shapes
     (``tests/test_batch.py``)."""
+    from .config import ProblemConfig
+
+    problem = problem or ProblemConfig()
     robot = scene.robot
     known = _ROBOTS.get(id(robot))
     if known is None or known[0] is not robot:
         known = (robot, _fingerprint(robot))
         _ROBOTS[id(robot)] = known
-    obstacles = scene.obstacles()
+
+    def slots(count: int, size: int) -> int:
+        return max(size, -(-count // size) * size)
+
     parts = [
         known[1],
-        list(obstacles.names),
-        list(obstacles.body_names),
-        int(scene.object_spheres(scene.pick_object).radius.shape[0]),
+        slots(len(scene.obstacles()), problem.obstacle_slots),
+        slots(
+            int(scene.object_spheres(scene.pick_object).radius.shape[0]), problem.carried_spheres
+        ),
         mode,
         int(num_seeds),
         int(key),
@@ -731,7 +740,7 @@ def run_batch(
             problems += err.problems
             continue
         try:
-            group = structure_key(scene, s["mode"], s["seeds"], s["key"])
+            group = structure_key(scene, s["mode"], s["seeds"], s["key"], config.problem)
         except Exception as err:  # the scene cannot be planned: this task fails
             errors[spec.name] = _message(err)
             continue

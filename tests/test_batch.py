@@ -30,7 +30,7 @@ from jaxplan.batch import (
     structure_key,
 )
 from jaxplan.command_line import add_command
-from jaxplan.config import PlanConfig
+from jaxplan.config import PlanConfig, ProblemConfig
 from jaxplan.experiments import read_csv
 from jaxplan.pipeline import plan_many
 from jaxplan.scenarios import random_scene
@@ -264,8 +264,14 @@ def test_tasks_are_grouped_by_structure_and_chunked(tmp_path, scene):
     grasps = [len(resolve_task(build_scene(spec, {})).grasps) for spec in specs[:2]]
     assert grasps == [6, 8]  # planned together all the same: the seeds' problems stack
     assert keys["default"] == keys["random"]
-    assert len({keys[n] for n in ("default", "more_seeds", "two_step", "extra")}) == 4
-    assert len(resolve_task(build_scene(specs[-1], {})).obstacles) == 19  # one more than 18
+    # one more obstacle (19) in the same 24 slots as the default scene's 18: one program
+    assert len(resolve_task(build_scene(specs[-1], {})).obstacles) == 19
+    assert keys["extra"] == keys["default"]
+    assert len({keys[n] for n in ("default", "more_seeds", "two_step")}) == 3
+    exact = ProblemConfig(obstacle_slots=18)  # 18 slots: 19 obstacles need 36
+    assert structure_key(build_scene(specs[-1], {}), "one-step", SEEDS, 0, exact) != structure_key(
+        build_scene(specs[0], {}), "one-step", SEEDS, 0, exact
+    )
 
     items = [(f"a{i}", {"mode": "one-step", "seeds": 2, "key": 0}, "k", "A") for i in range(5)]
     items.insert(2, ("b0", {"mode": "two-step", "seeds": 2, "key": 0}, "k", "B"))
