@@ -64,8 +64,9 @@ speed at that knot; a bound of 0 stops the robot there (as two-step planning doe
 plans). At that grasp knot every joint that turns back there gets a zero tangent
 (``grasp_knot_tangents``; C1 there, C2 elsewhere), so it turns at the grasp and not beyond, and
 the joints that keep their direction keep the natural spline: the hand passes the grasp on the
-move without running on into the object or its support. Everything is written for one candidate and batched with ``vmap``; limits, grasp index and
-grasp speed are array leaves, so changing them never recompiles.
+move without running on into the object or its support. Everything is written for one
+candidate and batched with ``vmap``; limits, grasp index and grasp speed are array leaves, so
+changing them never recompiles.
 """
 
 from __future__ import annotations
@@ -274,19 +275,17 @@ def _leaves_range(coef: Array, lower: Array, upper: Array) -> Array:
 
 
 def _bounded_spline_one(
-    waypoints: Array, lower: Array, upper: Array, fixed: Array | None = None,
-    value: Array | None = None,
-) -> Array:  # fmt: skip
+    waypoints: Array, lower: Array, upper: Array, zero: Array | None = None
+) -> Array:
     """Coefficients (K, 4, N) of the spline through (K + 1, N) waypoints that keeps each joint
     within [lower, upper] (N,): the natural spline, with the tangents of the knots where it
-    would leave the range clamped (module docstring). ``fixed`` (K + 1, N) knot tangents given
-    as ``value`` from the start (``grasp_knot_tangents``; clipped into their range bounds)."""
+    would leave the range clamped (module docstring). ``zero`` (K + 1, N): knot tangents that
+    are zero from the start (``grasp_knot_tangents``)."""
     y = waypoints
     lower, upper = lower.astype(y.dtype), upper.astype(y.dtype)
     m_lo, m_hi = _tangent_bounds(y, lower, upper)
-    if fixed is None:
-        fixed, value = jnp.zeros(y.shape, dtype=bool), jnp.zeros_like(y)
-    value = jnp.where(fixed, jnp.clip(value, m_lo, m_hi), 0.0).astype(y.dtype)
+    fixed = jnp.zeros(y.shape, dtype=bool) if zero is None else zero
+    value = jnp.zeros_like(y)
 
     def to_clamp(fixed, m):
         """Free knots whose tangent breaks its bound, next to a segment that leaves the range."""
@@ -310,9 +309,9 @@ def _bounded_spline_one(
     return _hermite(y, m)
 
 
-def grasp_knot_tangents(waypoints: Array, grasp_index: Array) -> tuple[Array, Array]:
-    """Fixed knot tangents ``(fixed, value)`` (K + 1, N) for ``_bounded_spline_one``: at the
-    grasp knot, a zero tangent for every joint that turns back there (its steps into and out of
+def grasp_knot_tangents(waypoints: Array, grasp_index: Array) -> Array:
+    """The knot tangents (K + 1, N) that ``_bounded_spline_one`` sets to zero: at the grasp
+    knot, a zero tangent for every joint that turns back there (its steps into and out of
     the knot have opposite signs, or one is zero), so that it turns at the grasp waypoint, not
     beyond it. The natural spline carries such a joint on past its turning point: where the
     hand comes down to the object and lifts it away, the closing hand then ran on down and
@@ -325,8 +324,7 @@ def grasp_knot_tangents(waypoints: Array, grasp_index: Array) -> tuple[Array, Ar
     k = jnp.clip(grasp_index, 1, num_knots - 2)
     turns = (y[k] - y[k - 1]) * (y[k + 1] - y[k]) <= 0.0
     inner = (grasp_index > 0) & (grasp_index < num_knots - 1)
-    fixed = (jnp.arange(num_knots)[:, None] == grasp_index) & inner & turns[None, :]
-    return fixed, jnp.zeros_like(y)
+    return (jnp.arange(num_knots)[:, None] == grasp_index) & inner & turns[None, :]
 
 
 def _eval_segments(coef: Array, seg: Array, r: Array) -> tuple[Array, Array, Array]:
@@ -490,8 +488,8 @@ def _time_one(
 ):
     """Time-optimal rest-to-rest scaling of the spline through one candidate's waypoints."""
     dtype = waypoints.dtype
-    fixed, value = grasp_knot_tangents(waypoints, grasp_index)
-    coef = _bounded_spline_one(waypoints, limits.lower, limits.upper, fixed, value)
+    zero = grasp_knot_tangents(waypoints, grasp_index)
+    coef = _bounded_spline_one(waypoints, limits.lower, limits.upper, zero)
     dq0, ddq0, dq1, ddq1, jerk = _grid(coef, n)
     delta = 1.0 / n
     two_delta = 2.0 * delta
