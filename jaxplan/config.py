@@ -41,11 +41,17 @@ TRAJECTORY_SOLVER = SolverConfig(
     pose_penalty=1000.0,
     collision_penalty=1e4,
     penalty_growth=3.0,
+    stop_fraction=0.5,
 )
 """Default trajectory solver settings (at most 6 x 15 iterations; chosen on the default scene,
-where 5 x 10 left more seeds unconverged; ``jaxplan sweep`` measures such choices)."""
-IK_SOLVER = SolverConfig(outer_iterations=5, inner_iterations=8, pose_penalty=1000.0)
-"""Default IK solver settings."""
+where 5 x 10 left more seeds unconverged; ``jaxplan sweep`` measures such choices). A task's
+seeds stop once half of them are usable (``SolverConfig.stop_fraction``): the verification
+checks 16 candidates at most and the simulation 8."""
+IK_SOLVER = SolverConfig(
+    outer_iterations=5, inner_iterations=8, pose_penalty=1000.0, stop_fraction=0.5
+)
+"""Default IK solver settings: all restarts of a pose (every grasp's) are one group, which stops
+once half of them are usable (the seeds draw 16 pairs from them)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,6 +156,10 @@ _FLAT: dict[str, tuple[str | None, str]] = {
     "solver": (None, "solver"),
 }
 """Flat setting name -> (layer, field); ``solver`` is a field of ``PlanConfig`` itself."""
+_SOLVER_LATER = {"stop_fraction": 1.0}
+"""``SolverConfig`` fields added after records were written, with the value that a record
+without them means (it is left out of a record that has it, so old trial keys stay)."""
+
 _LATER = {
     "verify_resolution",
     "grasp_speed",
@@ -208,6 +218,10 @@ class PlanConfig:
             if name in _LATER and value == default.get(name):
                 continue
             out[name] = jsonable(value)
+            if isinstance(value, SolverConfig):
+                for field, before in _SOLVER_LATER.items():
+                    if out[name].get(field) == before:
+                        del out[name][field]
         return out
 
     @classmethod

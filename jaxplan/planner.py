@@ -40,6 +40,12 @@ _solve_seeds = program_store.stored(solve_seeds, "solver.solve_seeds")
 """``solve_seeds`` through the program store: a new process loads the compiled solver."""
 
 
+def _solve_grouped(robot, problems, seeds, groups, solver: SolverConfig) -> SolveResult:
+    """``solve_seeds`` with each task's seeds a group (its batched arguments first, for
+    ``map_sharded``)."""
+    return _solve_seeds(robot, problems, seeds, solver, groups)
+
+
 def pose_targets(
     grasp: Grasp, pick: int | None, place: int | None, pre_poses: bool, lift_at: int | None = None
 ) -> list:
@@ -427,9 +433,11 @@ def solve_group(robot, batches, seeds, solver, mesh, progress) -> list[SolveResu
             "shape; the persistent cache keeps it for later runs)",
         )
     progress("solve", f"{count} seeds x {steps} waypoints")
+    groups = np.repeat(np.arange(len(seeds), dtype=np.int32), [len(s) for s in seeds])
     result = map_sharded(
-        _solve_seeds, (robot,), (batch, jnp.asarray(np.concatenate(seeds))), mesh, (solver,)
-    )
+        _solve_grouped, (robot,), (batch, jnp.asarray(np.concatenate(seeds)), groups), mesh,
+        (solver,),
+    )  # fmt: skip
     _SOLVED.add(signature)
     bounds = np.cumsum([0] + [len(s) for s in seeds])
     return [

@@ -15,7 +15,12 @@ one or two consecutive waypoints) and are solved by a block Thomas recursion, ne
 dense Jacobian. Alternatively the inner loop is L-BFGS from optax on the augmented-Lagrangian
 merit, pose equalities included (``SolverConfig(inner="lbfgs")``).
 
-The outer loop stops early once every seed of a vmapped batch satisfies its constraints.
+A seed stops once it satisfies its constraints (clear by the margin, pose errors well within
+tolerance). ``solve_seeds`` runs the outer loop over a whole batch and stops it early once, in
+every group of seeds (a task's), the fraction ``SolverConfig.stop_fraction`` is *usable*:
+converged and clear of everything by half the margin on the sphere model (the seeds still
+running then would only polish the margin or converge late, at the cost of the whole batch's
+iterations).
 
 Everything is in ``lax`` loops with static counts; tolerances and penalties are array leaves, so
 changing numbers never recompiles. Per seed the result holds a status, the cost and the largest
@@ -86,6 +91,9 @@ class SolverConfig:
     """Largest palm position error of a converged seed [m]."""
     rotation_tolerance: float | Array = 1e-2
     """Largest palm rotation error of a converged seed [rad]."""
+    stop_fraction: float | Array = 1.0
+    """``solve_seeds``: the batch stops once this fraction of every group's seeds is usable
+    (converged and clear by half the margin); 1: only once every seed has stopped by itself."""
 
 
 @jax.tree_util.register_dataclass
@@ -355,10 +363,26 @@ def violations(
     return pos, rot, clearance, tilt
 
 
-def solve(
-    robot: Robot, problem: PlanningProblem, Q0: Float[Array, "T N"], config: SolverConfig
-) -> SolveResult:
-    """Optimise one seed ``Q0`` (T, N). Pure; jit and vmap it from outside."""
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class _OuterState:
+    """One seed between outer iterations."""
+
+    Q: Array
+    lam: _Multipliers
+    pose_violation: Array
+    """Largest pose residual component after the last update (inf before the first)."""
+    collision_violation: Array
+    """Largest collision row after the last update (inf before the first)."""
+    improvement: Array
+    """How much the two violations fell in the last update."""
+    done: Array
+    """The seed satisfies its constraints: it stops (its state no longer changes)."""
+    usable: Array
+    """Converged and clear of everything by half the margin (``SolverConfig.stop_fraction``)."""
+
+
+def _start(robot: Robot, problem: PlanningProblem, Q0: Array, config: SolverConfig) -> _OuterState:
     Q = _project(problem, Q0)
     num_rows = jax.eval_shape(lambda q: collision_rows_at(robot, problem, q, 0), Q[0]).shape[0]
     lam = _Multipliers(
@@ -367,40 +391,51 @@ def solve(
         mu_pose=jnp.asarray(config.pose_penalty, Q.dtype),
         mu_collision=jnp.asarray(config.collision_penalty, Q.dtype),
     )
-    inner = _lbfgs if config.inner == "lbfgs" else _gauss_newton
-
-    def outer(carry):
-        k, Q, lam, prev_pose, prev_col, _ = carry
-        Q = inner(robot, problem, Q, lam, config)
-        _, pose, rows = _merit_parts(robot, problem, Q)
-        v_pose = jnp.max(jnp.abs(pose), initial=0.0)
-        v_col = jnp.max(rows, initial=0.0)
-        lam = _Multipliers(
-            pose=lam.pose + lam.mu_pose * pose,
-            collision=lam.collision + lam.mu_collision * rows,
-            mu_pose=jnp.where(
-                v_pose > 0.25 * prev_pose,
-                jnp.minimum(lam.mu_pose * config.penalty_growth, config.max_penalty),
-                lam.mu_pose,
-            ),
-            mu_collision=jnp.where(
-                v_col > 0.25 * prev_col,
-                jnp.minimum(lam.mu_collision * config.penalty_growth, config.max_penalty),
-                lam.mu_collision,
-            ),
-        )
-        improvement = (prev_pose + prev_col) - (v_pose + v_col)
-        return k + 1, Q, lam, v_pose, v_col, improvement
-
-    def keep_going(carry):
-        k, _, _, v_pose, v_col, _ = carry
-        done = (v_pose <= 0.5 * config.position_tolerance) & (v_col <= 0.0)
-        return (k < config.outer_iterations) & ~done
-
     big = jnp.asarray(jnp.inf, Q.dtype)
-    _, Q, lam, _, _, improvement = jax.lax.while_loop(
-        keep_going, outer, (jnp.asarray(0), Q, lam, big, big, big)
+    no = jnp.asarray(False)
+    return _OuterState(Q, lam, big, big, big, no, no)
+
+
+def _outer_step(
+    robot: Robot, problem: PlanningProblem, state: _OuterState, config: SolverConfig
+) -> _OuterState:
+    """One augmented-Lagrangian update: the inner solve, then the multipliers and penalties; a
+    seed that is done keeps its state."""
+    inner = _lbfgs if config.inner == "lbfgs" else _gauss_newton
+    lam = state.lam
+    Q = inner(robot, problem, state.Q, lam, config)
+    _, pose, rows = _merit_parts(robot, problem, Q)
+    v_pose = jnp.max(jnp.abs(pose), initial=0.0)
+    v_col = jnp.max(rows, initial=0.0)
+    grow = lambda mu, worse: jnp.where(  # noqa: E731
+        worse, jnp.minimum(mu * config.penalty_growth, config.max_penalty), mu
     )
+    lam = _Multipliers(
+        pose=lam.pose + lam.mu_pose * pose,
+        collision=lam.collision + lam.mu_collision * rows,
+        mu_pose=grow(lam.mu_pose, v_pose > 0.25 * state.pose_violation),
+        mu_collision=grow(lam.mu_collision, v_col > 0.25 * state.collision_violation),
+    )
+    improvement = (state.pose_violation + state.collision_violation) - (v_pose + v_col)
+    done = (v_pose <= 0.5 * config.position_tolerance) & (v_col <= 0.0)
+    # usable: the pose within tolerance, every sphere clear by half the margin (its row, a
+    # root of squared hinges, bounds each hinge), the tilt row (the last) satisfied
+    pos = jnp.max(jnp.linalg.norm(pose[:, :3], axis=1), initial=0.0)
+    rot = jnp.max(jnp.linalg.norm(pose[:, 3:], axis=1), initial=0.0)
+    usable = (
+        (pos <= config.position_tolerance)
+        & (rot <= config.rotation_tolerance)
+        & (jnp.max(rows[:, :-1], initial=0.0) <= 0.5 * problem.margin)
+        & (jnp.max(rows[:, -1:], initial=0.0) <= 0.0)
+    )
+    new = _OuterState(Q, lam, v_pose, v_col, improvement, done, usable | done)
+    return jax.tree_util.tree_map(lambda old, x: jnp.where(state.done, old, x), state, new)
+
+
+def _result(
+    robot: Robot, problem: PlanningProblem, state: _OuterState, config: SolverConfig
+) -> SolveResult:
+    Q = state.Q
     pos, rot, clearance, tilt = violations(robot, problem, Q)
     ok = (
         (pos <= config.position_tolerance)
@@ -412,7 +447,7 @@ def solve(
     status = jnp.where(
         ok,
         Status.CONVERGED,
-        jnp.where(improvement > 1e-3, Status.ITERATION_LIMIT, Status.INFEASIBLE),
+        jnp.where(state.improvement > 1e-3, Status.ITERATION_LIMIT, Status.INFEASIBLE),
     )
     limit = jnp.max(jnp.maximum(problem.q_lower - Q, 0.0) + jnp.maximum(Q - problem.q_upper, 0.0))
     return SolveResult(
@@ -426,8 +461,63 @@ def solve(
     )
 
 
-solve_seeds = jax.jit(jax.vmap(solve, in_axes=(None, 0, 0, None)))
-"""The pure compiled core: ``solve_seeds(robot, problems, seeds, solver_config)`` optimises one
-seed (T, 8) per problem, problems stacked along a leading axis (grasps and tasks differ in data,
-not in structure, so seeds of several grasps and tasks share one call), compiled once per
-problem structure."""
+def solve(
+    robot: Robot, problem: PlanningProblem, Q0: Float[Array, "T N"], config: SolverConfig
+) -> SolveResult:
+    """Optimise one seed ``Q0`` (T, N) until it is done or the outer iterations run out (no
+    ``stop_fraction``: that is a batch's). Pure; jit and vmap it from outside."""
+
+    def keep_going(carry):
+        k, state = carry
+        return (k < config.outer_iterations) & ~state.done
+
+    def outer(carry):
+        k, state = carry
+        return k + 1, _outer_step(robot, problem, state, config)
+
+    start = (jnp.asarray(0), _start(robot, problem, Q0, config))
+    _, state = jax.lax.while_loop(keep_going, outer, start)
+    return _result(robot, problem, state, config)
+
+
+def enough_usable(usable: Array, done: Array, groups: Array, fraction) -> Array:
+    """Whether a batch may stop: in every group (``groups``: each seed's group index, 0..S-1)
+    every seed is done, or (``fraction`` < 1) at least ``fraction`` of its seeds is usable."""
+    size = groups.shape[0]
+    count = jax.ops.segment_sum(jnp.ones(size), groups, num_segments=size)
+    good = jax.ops.segment_sum(usable.astype(count.dtype), groups, num_segments=size)
+    finished = jax.ops.segment_sum((~done).astype(count.dtype), groups, num_segments=size) == 0
+    return jnp.all((count == 0) | finished | ((fraction < 1.0) & (good >= fraction * count)))
+
+
+@jax.jit
+def solve_seeds(
+    robot: Robot,
+    problems: PlanningProblem,
+    seeds: Float[Array, "S T N"],
+    config: SolverConfig,
+    groups: Int[Array, " S"] | None = None,
+) -> SolveResult:
+    """The pure compiled core: optimises one seed (T, 8) per problem, problems stacked along a
+    leading axis (grasps and tasks differ in data, not in structure, so seeds of several grasps
+    and tasks share one call), compiled once per problem structure. The outer loop runs over the
+    whole batch: a seed that is done stops, and the batch stops once every group of seeds
+    (``groups``, each seed's group index; None: one group) is done or usable to
+    ``config.stop_fraction`` (see the module's docstring). With ``stop_fraction=1`` each seed's
+    result is ``solve``'s."""
+    if groups is None:
+        groups = jnp.zeros(seeds.shape[0], jnp.int32)
+    start = jax.vmap(_start, in_axes=(None, 0, 0, None))(robot, problems, seeds, config)
+    step = jax.vmap(_outer_step, in_axes=(None, 0, 0, None))
+
+    def keep_going(carry):
+        k, state = carry
+        stop = enough_usable(state.usable, state.done, groups, config.stop_fraction)
+        return (k < config.outer_iterations) & ~stop
+
+    def outer(carry):
+        k, state = carry
+        return k + 1, step(robot, problems, state, config)
+
+    _, state = jax.lax.while_loop(keep_going, outer, (jnp.asarray(0), start))
+    return jax.vmap(_result, in_axes=(None, 0, 0, None))(robot, problems, state, config)

@@ -170,6 +170,36 @@ def test_unreachable_pose_is_not_a_success(scene, robot):
     assert float(result.position_error) > 0.1
 
 
+def test_a_batch_stops_once_every_group_has_its_fraction_of_usable_seeds(scene, robot):
+    """Two seeds of a reachable pose (usable after the first outer iteration) and one of an
+    unreachable one: in one group with ``stop_fraction=0.5`` the batch stops after that
+    iteration (every seed exactly as after one outer iteration); with the unreachable seed in a
+    group of its own, that group holds the batch to the end (exactly as with no early stop).
+    The shapes of ``test_vmap_equals_loop_and_no_recompilation``'s batch."""
+    T, q0 = 3, scene.q_start
+    goal = q0 + np.array([0.2, 0.1, 0.1, 0.05, -0.2, 0.1, 0.1, 0.0])
+    reachable = _problem(scene, _far_obstacle(), T, [(T, *_palm_target(robot, goal))],
+                         interp_points=1)  # fmt: skip
+    unreachable = _problem(scene, _far_obstacle(), T, [(T, np.array([0.3, 0.0, 2.5]), np.eye(3))],
+                           interp_points=1)  # fmt: skip
+    problems = jax.tree_util.tree_map(lambda *x: jnp.stack(x), reachable, reachable, unreachable)
+    rng = np.random.default_rng(2)
+    seeds = jnp.asarray(np.tile(q0, (3, T, 1)) + rng.normal(0, 0.02, (3, T, 8)))
+    early = dataclasses.replace(CONFIG, stop_fraction=0.5)
+
+    together = solve_seeds(robot, problems, seeds, early, jnp.zeros(3, jnp.int32))
+    assert np.all(np.asarray(together.status[:2]) == Status.CONVERGED)
+    assert int(together.status[2]) != Status.CONVERGED
+    once = solve_seeds(robot, problems, seeds, dataclasses.replace(CONFIG, outer_iterations=1))
+    np.testing.assert_array_equal(np.asarray(together.waypoints), np.asarray(once.waypoints))
+
+    apart = solve_seeds(robot, problems, seeds, early, jnp.array([0, 0, 1], jnp.int32))
+    full = solve_seeds(robot, problems, seeds, CONFIG)  # stop_fraction 1: no early stop
+    np.testing.assert_array_equal(np.asarray(apart.waypoints), np.asarray(full.waypoints))
+    moved = np.abs(np.asarray(apart.waypoints[2] - together.waypoints[2]))
+    assert np.max(moved) > 1e-3  # the unreachable seed did go on
+
+
 @pytest.mark.parametrize("bad", [0, -2])
 def test_bad_waypoint_count(scene, robot, bad):
     with pytest.raises(jaxplan.ConfigurationError, match="num_waypoints"):
