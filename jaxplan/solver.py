@@ -16,11 +16,11 @@ dense Jacobian. Alternatively the inner loop is L-BFGS from optax on the augment
 merit, pose equalities included (``SolverConfig(inner="lbfgs")``).
 
 A seed stops once it satisfies its constraints (clear by the margin, pose errors well within
-tolerance). ``solve_seeds`` runs the outer loop over a whole batch and stops it early once, in
-every group of seeds (a task's), the fraction ``SolverConfig.stop_fraction`` is *usable*:
-converged and clear of everything by half the margin on the sphere model (the seeds still
-running then would only polish the margin or converge late, at the cost of the whole batch's
-iterations).
+tolerance). ``solve_seeds`` runs the outer loop over a whole batch and stops a group of seeds (a task's)
+early once the fraction ``SolverConfig.stop_fraction`` of it is *usable*: converged and clear of
+everything by half the margin on the sphere model (the seeds still running then would only
+polish the margin or converge late, at the cost of the whole batch's iterations); the batch
+ends when every group has stopped.
 
 Everything is in ``lax`` loops with static counts; tolerances and penalties are array leaves, so
 changing numbers never recompiles. Per seed the result holds a status, the cost and the largest
@@ -377,7 +377,9 @@ class _OuterState:
     improvement: Array
     """How much the two violations fell in the last update."""
     done: Array
-    """The seed satisfies its constraints: it stops (its state no longer changes)."""
+    """The seed satisfies its constraints."""
+    stopped: Array
+    """The seed is done, or its group has enough usable seeds: its state no longer changes."""
     usable: Array
     """Converged and clear of everything by half the margin (``SolverConfig.stop_fraction``)."""
 
@@ -393,14 +395,14 @@ def _start(robot: Robot, problem: PlanningProblem, Q0: Array, config: SolverConf
     )
     big = jnp.asarray(jnp.inf, Q.dtype)
     no = jnp.asarray(False)
-    return _OuterState(Q, lam, big, big, big, no, no)
+    return _OuterState(Q, lam, big, big, big, no, no, no)
 
 
 def _outer_step(
     robot: Robot, problem: PlanningProblem, state: _OuterState, config: SolverConfig
 ) -> _OuterState:
     """One augmented-Lagrangian update: the inner solve, then the multipliers and penalties; a
-    seed that is done keeps its state."""
+    seed that has stopped keeps its state."""
     inner = _lbfgs if config.inner == "lbfgs" else _gauss_newton
     lam = state.lam
     Q = inner(robot, problem, state.Q, lam, config)
@@ -428,8 +430,8 @@ def _outer_step(
         & (jnp.max(rows[:, :-1], initial=0.0) <= 0.5 * problem.margin)
         & (jnp.max(rows[:, -1:], initial=0.0) <= 0.0)
     )
-    new = _OuterState(Q, lam, v_pose, v_col, improvement, done, usable | done)
-    return jax.tree_util.tree_map(lambda old, x: jnp.where(state.done, old, x), state, new)
+    new = _OuterState(Q, lam, v_pose, v_col, improvement, done, done, usable | done)
+    return jax.tree_util.tree_map(lambda old, x: jnp.where(state.stopped, old, x), state, new)
 
 
 def _result(
@@ -469,7 +471,7 @@ def solve(
 
     def keep_going(carry):
         k, state = carry
-        return (k < config.outer_iterations) & ~state.done
+        return (k < config.outer_iterations) & ~state.stopped
 
     def outer(carry):
         k, state = carry
@@ -480,14 +482,16 @@ def solve(
     return _result(robot, problem, state, config)
 
 
-def enough_usable(usable: Array, done: Array, groups: Array, fraction) -> Array:
-    """Whether a batch may stop: in every group (``groups``: each seed's group index, 0..S-1)
-    every seed is done, or (``fraction`` < 1) at least ``fraction`` of its seeds is usable."""
+def group_satisfied(usable: Array, stopped: Array, groups: Array, fraction) -> Array:
+    """Per seed, whether its group (``groups``: each seed's group index, 0..S-1) may stop: every
+    seed of it has stopped, or (``fraction`` < 1) at least ``fraction`` of its seeds is
+    usable. It depends on the group's own seeds alone."""
     size = groups.shape[0]
     count = jax.ops.segment_sum(jnp.ones(size), groups, num_segments=size)
     good = jax.ops.segment_sum(usable.astype(count.dtype), groups, num_segments=size)
-    finished = jax.ops.segment_sum((~done).astype(count.dtype), groups, num_segments=size) == 0
-    return jnp.all((count == 0) | finished | ((fraction < 1.0) & (good >= fraction * count)))
+    running = jax.ops.segment_sum((~stopped).astype(count.dtype), groups, num_segments=size)
+    satisfied = (running == 0) | ((fraction < 1.0) & (good >= fraction * count))
+    return satisfied[groups]
 
 
 @jax.jit
@@ -501,23 +505,27 @@ def solve_seeds(
     """The pure compiled core: optimises one seed (T, 8) per problem, problems stacked along a
     leading axis (grasps and tasks differ in data, not in structure, so seeds of several grasps
     and tasks share one call), compiled once per problem structure. The outer loop runs over the
-    whole batch: a seed that is done stops, and the batch stops once every group of seeds
-    (``groups``, each seed's group index; None: one group) is done or usable to
-    ``config.stop_fraction`` (see the module's docstring). With ``stop_fraction=1`` each seed's
-    result is ``solve``'s."""
+    whole batch: a seed that is done stops, and so do all seeds of a group (``groups``, each
+    seed's group index, e.g. its task; None: one group) once ``config.stop_fraction`` of them is
+    usable (see the module's docstring); the batch ends when every seed has stopped. A group's
+    results depend on its own seeds alone, not on the groups batched with it. With
+    ``stop_fraction=1`` each seed's result is ``solve``'s."""
     if groups is None:
         groups = jnp.zeros(seeds.shape[0], jnp.int32)
     start = jax.vmap(_start, in_axes=(None, 0, 0, None))(robot, problems, seeds, config)
     step = jax.vmap(_outer_step, in_axes=(None, 0, 0, None))
 
+    def stop_groups(state):
+        satisfied = group_satisfied(state.usable, state.stopped, groups, config.stop_fraction)
+        return dataclasses.replace(state, stopped=state.stopped | satisfied)
+
     def keep_going(carry):
         k, state = carry
-        stop = enough_usable(state.usable, state.done, groups, config.stop_fraction)
-        return (k < config.outer_iterations) & ~stop
+        return (k < config.outer_iterations) & ~jnp.all(state.stopped)
 
     def outer(carry):
         k, state = carry
-        return k + 1, step(robot, problems, state, config)
+        return k + 1, stop_groups(step(robot, problems, state, config))
 
     _, state = jax.lax.while_loop(keep_going, outer, (jnp.asarray(0), start))
     return jax.vmap(_result, in_axes=(None, 0, 0, None))(robot, problems, state, config)

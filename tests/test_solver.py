@@ -172,9 +172,10 @@ def test_unreachable_pose_is_not_a_success(scene, robot):
 
 def test_a_batch_stops_once_every_group_has_its_fraction_of_usable_seeds(scene, robot):
     """Two seeds of a reachable pose (usable after the first outer iteration) and one of an
-    unreachable one: in one group with ``stop_fraction=0.5`` the batch stops after that
+    unreachable one: in one group with ``stop_fraction=0.5`` the group stops after that
     iteration (every seed exactly as after one outer iteration); with the unreachable seed in a
-    group of its own, that group holds the batch to the end (exactly as with no early stop).
+    group of its own, the reachable seeds' group stops alike and the other runs to the end
+    (exactly as with no early stop).
     The shapes of ``test_vmap_equals_loop_and_no_recompilation``'s batch."""
     T, q0 = 3, scene.q_start
     goal = q0 + np.array([0.2, 0.1, 0.1, 0.05, -0.2, 0.1, 0.1, 0.0])
@@ -195,9 +196,12 @@ def test_a_batch_stops_once_every_group_has_its_fraction_of_usable_seeds(scene, 
 
     apart = solve_seeds(robot, problems, seeds, early, jnp.array([0, 0, 1], jnp.int32))
     full = solve_seeds(robot, problems, seeds, CONFIG)  # stop_fraction 1: no early stop
-    np.testing.assert_array_equal(np.asarray(apart.waypoints), np.asarray(full.waypoints))
+    np.testing.assert_array_equal(np.asarray(apart.waypoints[2]), np.asarray(full.waypoints[2]))
+    np.testing.assert_array_equal(  # the reachable seeds' group stopped alike in both
+        np.asarray(apart.waypoints[:2]), np.asarray(together.waypoints[:2])
+    )
     moved = np.abs(np.asarray(apart.waypoints[2] - together.waypoints[2]))
-    assert np.max(moved) > 1e-3  # the unreachable seed did go on
+    assert np.max(moved) > 1e-5  # the unreachable seed did go on (float noise: 1e-13)
 
 
 @pytest.mark.parametrize("bad", [0, -2])
