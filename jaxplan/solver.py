@@ -16,11 +16,11 @@ dense Jacobian. Alternatively the inner loop is L-BFGS from optax on the augment
 merit, pose equalities included (``SolverConfig(inner="lbfgs")``).
 
 A seed stops once it satisfies its constraints (clear by the margin, pose errors well within
-tolerance). ``solve_seeds`` runs the outer loop over a whole batch and stops a group of seeds (a task's)
-early once the fraction ``SolverConfig.stop_fraction`` of it is *usable*: converged and clear of
-everything by half the margin on the sphere model (the seeds still running then would only
-polish the margin or converge late, at the cost of the whole batch's iterations); the batch
-ends when every group has stopped.
+tolerance). ``solve_seeds`` runs the outer loop over a whole batch and stops a group of seeds
+(a task's) early once the fraction ``SolverConfig.stop_fraction`` of it is *usable*: converged
+and clear of everything by half the margin on the sphere model (the seeds still running then
+would only polish the margin or converge late, at the cost of the whole batch's iterations);
+the batch ends when every group has stopped.
 
 Everything is in ``lax`` loops with static counts; tolerances and penalties are array leaves, so
 changing numbers never recompiles. Per seed the result holds a status, the cost and the largest
@@ -92,8 +92,8 @@ class SolverConfig:
     rotation_tolerance: float | Array = 1e-2
     """Largest palm rotation error of a converged seed [rad]."""
     stop_fraction: float | Array = 1.0
-    """``solve_seeds``: the batch stops once this fraction of every group's seeds is usable
-    (converged and clear by half the margin); 1: only once every seed has stopped by itself."""
+    """``solve_seeds``: a group's seeds stop once this fraction of them is usable (converged and
+    clear by half the margin); 1: each seed only once it has stopped by itself."""
 
 
 @jax.tree_util.register_dataclass
@@ -339,6 +339,13 @@ def _lbfgs(robot, problem, Q, lam, config: SolverConfig):
     return Q
 
 
+def _pose_errors(pose: Array) -> tuple[Array, Array]:
+    """The largest position [m] and rotation [rad] error of pose residuals (P, 6)."""
+    pos = jnp.max(jnp.linalg.norm(pose[:, :3], axis=1), initial=0.0)
+    rot = jnp.max(jnp.linalg.norm(pose[:, 3:], axis=1), initial=0.0)
+    return pos, rot
+
+
 def violations(
     robot: Robot, problem: PlanningProblem, Q: Float[Array, "T N"]
 ) -> tuple[Array, Array, Array, Array]:
@@ -346,9 +353,7 @@ def violations(
     smallest checked clearance over the check points [m], and the largest tilt of the carried
     object beyond its bound (``problem.tilt_excess``, a cosine): what ``solve`` judges success
     by."""
-    pose = pose_residual(robot, problem, Q)
-    pos = jnp.max(jnp.linalg.norm(pose[:, :3], axis=1), initial=0.0)
-    rot = jnp.max(jnp.linalg.norm(pose[:, 3:], axis=1), initial=0.0)
+    pos, rot = _pose_errors(pose_residual(robot, problem, Q))
     configs = check_configurations(problem, Q)
     clearance = jnp.min(
         jax.vmap(lambda q, c: min_clearance_at(robot, problem, q, c))(
@@ -376,10 +381,9 @@ class _OuterState:
     """Largest collision row after the last update (inf before the first)."""
     improvement: Array
     """How much the two violations fell in the last update."""
-    done: Array
-    """The seed satisfies its constraints."""
     stopped: Array
-    """The seed is done, or its group has enough usable seeds: its state no longer changes."""
+    """The seed satisfies its constraints (clear by the margin, pose errors well within
+    tolerance), or its group has enough usable seeds: its state no longer changes."""
     usable: Array
     """Converged and clear of everything by half the margin (``SolverConfig.stop_fraction``)."""
 
@@ -395,7 +399,7 @@ def _start(robot: Robot, problem: PlanningProblem, Q0: Array, config: SolverConf
     )
     big = jnp.asarray(jnp.inf, Q.dtype)
     no = jnp.asarray(False)
-    return _OuterState(Q, lam, big, big, big, no, no, no)
+    return _OuterState(Q, lam, big, big, big, no, no)
 
 
 def _outer_step(
@@ -422,15 +426,14 @@ def _outer_step(
     done = (v_pose <= 0.5 * config.position_tolerance) & (v_col <= 0.0)
     # usable: the pose within tolerance, every sphere clear by half the margin (its row, a
     # root of squared hinges, bounds each hinge), the tilt row (the last) satisfied
-    pos = jnp.max(jnp.linalg.norm(pose[:, :3], axis=1), initial=0.0)
-    rot = jnp.max(jnp.linalg.norm(pose[:, 3:], axis=1), initial=0.0)
+    pos, rot = _pose_errors(pose)
     usable = (
         (pos <= config.position_tolerance)
         & (rot <= config.rotation_tolerance)
         & (jnp.max(rows[:, :-1], initial=0.0) <= 0.5 * problem.margin)
         & (jnp.max(rows[:, -1:], initial=0.0) <= 0.0)
     )
-    new = _OuterState(Q, lam, v_pose, v_col, improvement, done, done, usable | done)
+    new = _OuterState(Q, lam, v_pose, v_col, improvement, done, usable | done)
     return jax.tree_util.tree_map(lambda old, x: jnp.where(state.stopped, old, x), state, new)
 
 
