@@ -686,10 +686,12 @@ def _generalised_force(force: Array, point: Array, body: Array, pos, jv, jw) -> 
                for i in range(3))  # fmt: skip
 
 
-def _collision_terms(robot, check, q, margin, aux, budgets):
+def _collision_terms(robot, check, q, margin, aux, budgets, allowance=None):
     """The rows of one configuration and, when ``budgets`` = (jacobian_rows, jacobian_pairs)
-    is given, their Jacobian (else None)."""
+    is given, their Jacobian (else None); ``allowance`` (S, O) is added to the margin of each
+    sphere against each obstacle (not its sphere pairs), a constant of the linearisation."""
     model, obstacles = check.spheres, check.obstacles
+    obstacle_margin = margin if allowance is None else margin + allowance
     aux = _aux(robot, aux)
     if budgets is not None:
         pos, rot, jv, jw = _body_jacobians(robot, q, aux)
@@ -699,13 +701,16 @@ def _collision_terms(robot, check, q, margin, aux, budgets):
     centres = sphere_centres(model, pos, rot)
     radius = model.radius
 
-    def hinges(own, partners, own_radius, obstacle_mask, pair_mask):
+    def hinges(own, partners, own_radius, own_margin, obstacle_mask, pair_mask):
         """Obstacle and pair hinges of some spheres, and what their gradients need."""
         d, grad, d_pair, u = _distances(centres, radius, obstacles, own, partners, own_radius)
-        h = jnp.where(obstacle_mask, hinge(d, margin), 0.0)
+        h = jnp.where(obstacle_mask, hinge(d, own_margin), 0.0)
         return grad, h, u, jnp.where(pair_mask, hinge(d_pair, margin), 0.0)
 
-    _, h, _, hp = hinges(centres, model.partner, radius, check.obstacle_mask, check.pair_mask)
+    every = jnp.broadcast_to(obstacle_margin, (radius.shape[0], len(obstacles)))
+    _, h, _, hp = hinges(
+        centres, model.partner, radius, every, check.obstacle_mask, check.pair_mask
+    )
     rows = _safe_sqrt(jnp.sum(h**2, axis=1) + jnp.sum(hp**2, axis=1))
     if budgets is None:
         return rows, None
@@ -714,7 +719,7 @@ def _collision_terms(robot, check, q, margin, aux, budgets):
     _, sel = jax.lax.top_k(rows, k)
     partners = model.partner[sel]
     obstacle_mask, pair_mask = check.obstacle_mask[sel], check.pair_mask[sel]
-    g, h, u, hp = hinges(centres[sel], partners, radius[sel], obstacle_mask, pair_mask)
+    g, h, u, hp = hinges(centres[sel], partners, radius[sel], every[sel], obstacle_mask, pair_mask)
     body = model.body
     a_vec = -jnp.sum(h[..., None] * g, axis=1)  # d(row^2 / 2)/d centre_s from obstacles
     grad = _generalised_force(a_vec, centres[sel], body[sel], *body_motion)
@@ -739,11 +744,13 @@ def collision_rows(
     q: Float[Array, " N"],
     margin: Float[Array, ""] | float,
     aux: Float[Array, " A"] | None = None,
+    allowance: Float[Array, " S"] | None = None,
 ) -> Float[Array, " S"]:
     """One row per sphere: ``sqrt`` of the summed squared hinges of its checked pairs (its
     obstacles and its partner slots); all zero iff every checked pair is clear by ``margin``
-    [m]."""
-    return _collision_terms(robot, check, q, margin, aux, None)[0]
+    [m], and each sphere clear of each obstacle by ``margin`` plus their ``allowance`` (S, O)
+    if given."""
+    return _collision_terms(robot, check, q, margin, aux, None, allowance)[0]
 
 
 def collision_rows_and_jacobian(
@@ -754,6 +761,7 @@ def collision_rows_and_jacobian(
     jacobian_rows: int = 16,
     jacobian_pairs: int = 32,
     aux: Float[Array, " A"] | None = None,
+    allowance: Float[Array, " S"] | None = None,
 ) -> tuple[Float[Array, " S"], Float[Array, "S N"]]:
     """The rows and their Jacobian w.r.t. q, in closed form: each hinge's force (the distance
     gradient times the hinge) and its moment through the bodies' linear and angular Jacobians,
@@ -763,8 +771,10 @@ def collision_rows_and_jacobian(
     their obstacle hinges and their ``jacobian_pairs`` largest sphere-pair hinges: a row or
     hinge is zero, with zero gradient, unless its pair is within the margin, and few are at
     once, so this keeps the exact Gauss-Newton terms (exact while the budgets cover every
-    nonzero hinge) at a fraction of the cost."""
-    return _collision_terms(robot, check, q, margin, aux, (jacobian_rows, jacobian_pairs))
+    nonzero hinge) at a fraction of the cost. ``allowance``: as in ``collision_rows`` (held
+    constant: no Jacobian of its own)."""
+    budgets = (jacobian_rows, jacobian_pairs)
+    return _collision_terms(robot, check, q, margin, aux, budgets, allowance)
 
 
 # --------------------------------------------------------------------------- reference path

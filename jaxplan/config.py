@@ -74,6 +74,13 @@ class ProblemConfig:
     knocks the object in simulation (``jaxplan.rollout``)."""
     margin: float = 0.005
     """Collision margin of the sphere model [m] (the spheres themselves are conservative)."""
+    sweep: int = 1
+    """1: the straight path of every sphere between neighbouring check points is kept clear of
+    the obstacles, by a lower bound on its clearance there (``jaxplan.problem.sweep_allowance``),
+    so that a large motion between check points cannot cut through an obstacle between them
+    (on the harder varied tasks the verification found hand and carried object 0.2-1.6 mm into
+    a neighbouring grocery after such a motion, the sphere model 4 cm deep between check points
+    that were clear by the margin); 0: the check points alone (results before it)."""
     weights: tuple[float, ...] | None = None
     """Per-joint weights of the joint-step cost (default: all 1, the paper's plain sum)."""
     tilt_limit_deg: float = 15.0
@@ -160,6 +167,10 @@ _SOLVER_LATER = {"stop_fraction": 1.0}
 """``SolverConfig`` fields added after records were written, with the value that a record
 without them means (it is left out of a record that has it, so old trial keys stay)."""
 
+_BEFORE = {"sweep": 0}
+"""Flat names added later whose default changed what a plan does: a record without one means
+this value (the runs before it), and one that has it leaves it out at this value."""
+
 _LATER = {
     "verify_resolution",
     "grasp_speed",
@@ -217,6 +228,8 @@ class PlanConfig:
             value = self.get(name)
             if name in _LATER and value == default.get(name):
                 continue
+            if name in _BEFORE and value == _BEFORE[name]:
+                continue
             out[name] = jsonable(value)
             if isinstance(value, SolverConfig):
                 for field, before in _SOLVER_LATER.items():
@@ -227,7 +240,7 @@ class PlanConfig:
     @classmethod
     def from_record(cls, record: dict[str, Any]) -> PlanConfig:
         """A config from a flat record (``to_record``'s, or one written before the layers)."""
-        settings = dict(record)
+        settings = {**_BEFORE, **record}
         for name in ("solver", "ik_solver"):
             if isinstance(settings.get(name), dict):
                 settings[name] = SolverConfig(**settings[name])

@@ -95,8 +95,8 @@ def trajectory_problems(
     carried_up = np.asarray(grasp.pick_rot).T @ np.array([0.0, 0.0, 1.0])  # world up, palm frame
     tilt = dict(carried_up=carried_up, tilt_limit_deg=shape.tilt_limit_deg)
     slots = dict(obstacle_slots=shape.obstacle_slots)
-    common = dict(interp_points=shape.interp_points, margin=shape.margin, weights=shape.weights,
-                  **slots)  # fmt: skip
+    common = dict(interp_points=shape.interp_points, margin=shape.margin, sweep=shape.sweep,
+                  weights=shape.weights, **slots)  # fmt: skip
     T, p, T2 = shape.num_waypoints, shape.pick_waypoint, shape.two_step_waypoints
     pre = shape.pre_poses
     lift = lift_waypoints(shape)

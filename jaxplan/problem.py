@@ -38,15 +38,17 @@ from .collision import (
     RobotSpheres,
     SphereModel,
     SphereSet,
+    box_distance_and_gradient,
     checked_distances,
     collision_check,
     collision_rows,
     collision_rows_and_jacobian,
+    sphere_centres,
     sphere_model,
 )
 from .contacts import ContactRules, allowed_at
 from .errors import ConfigurationError
-from .kinematics import Robot, frame_index, frame_one
+from .kinematics import Robot, fk_one, frame_index, frame_one
 
 
 @jax.tree_util.register_dataclass
@@ -62,6 +64,10 @@ class PlanningProblem:
     """Per check point: index (0..T) of the waypoint it starts from."""
     check_to: tuple[int, ...] = _static()
     """Per check point: index (0..T) of the waypoint it goes to (equal for a waypoint itself)."""
+    check_before: tuple[int, ...] = _static()
+    """Per check point: the check point before it along the path (-1: the start)."""
+    check_after: tuple[int, ...] = _static()
+    """Per check point: the check point after it along the path (itself at the end)."""
     palm_frame: str = _static()
     """The constrained frame."""
     jacobian_rows: int = _static()
@@ -94,6 +100,9 @@ class PlanningProblem:
     """Whether the object is in the hand at each check point."""
     margin: Float[Array, ""]
     """Collision margin: every checked pair must be at least this far apart [m]."""
+    sweep: Float[Array, ""]
+    """1: the path between neighbouring check points is checked against the obstacles too
+    (``sweep_allowance``); 0: the check points alone."""
     obstacles: Obstacles
     """The scene's obstacles (the masks above select among them)."""
     spheres: SphereModel
@@ -119,6 +128,17 @@ def check_points(num_waypoints: int, interp_points: int) -> list[tuple[int, int,
     return points
 
 
+def path_neighbours(points: list[tuple[int, int, float]]) -> tuple[list[int], list[int]]:
+    """For check points ``check_points(...)``: the index of the check point before and after
+    each along the path (-1 before the first: the start; the last is its own successor)."""
+    order = sorted(range(len(points)), key=lambda c: points[c][0] + points[c][2])
+    before, after = [0] * len(points), [0] * len(points)
+    for k, c in enumerate(order):
+        before[c] = order[k - 1] if k > 0 else -1
+        after[c] = order[k + 1] if k + 1 < len(order) else c
+    return before, after
+
+
 def build_problem(
     robot: Robot,
     spheres: RobotSpheres,
@@ -129,6 +149,7 @@ def build_problem(
     *,
     interp_points: int = 3,
     margin: float = 0.01,
+    sweep: float = 0.0,
     weights: np.ndarray | None = None,
     contacts: ContactRules | None = None,
     pick_waypoint: int | None = None,
@@ -146,6 +167,9 @@ def build_problem(
     Args:
         spheres: the robot's sphere model (``Scene.spheres``).
         pose_targets: ``(waypoint, position, rotation)`` palm targets, waypoints in 1..T.
+        sweep: 1 checks the straight path of every sphere between neighbouring check points
+            against the obstacles, by a lower bound on its clearance (``sweep_allowance``);
+            0 checks the check points alone.
         contacts: the task's contact rule (``jaxplan.contacts``): the pick object (an obstacle
             until it is carried; the hand may touch it on the final approach) and the supports
             the carried object may touch (the pick support right after the pick, the place
@@ -174,12 +198,15 @@ def build_problem(
         raise ConfigurationError(f"jacobian_rows must be at least 1; got {jacobian_rows}")
     if jacobian_pairs < 1:
         raise ConfigurationError(f"jacobian_pairs must be at least 1; got {jacobian_pairs}")
+    if sweep not in (0, 1):
+        raise ConfigurationError(f"sweep must be 0 (off) or 1 (on); got {sweep!r}")
     if not 0.0 < tilt_limit_deg <= 180.0:
         raise ConfigurationError(f"tilt_limit_deg must be in (0, 180]; got {tilt_limit_deg}")
     for t, _, _ in pose_targets:
         if not 1 <= t <= num_waypoints:
             raise ConfigurationError(f"pose waypoint {t} is outside 1..{num_waypoints}")
     points = check_points(num_waypoints, interp_points)
+    before, after = path_neighbours(points)
     base_active = np.asarray(obstacles.active)
     robot_active = np.tile(base_active, (len(points), 1))
     hand_active = robot_active.copy()
@@ -219,6 +246,8 @@ def build_problem(
         pose_waypoints=tuple(int(t) for t, _, _ in pose_targets),
         check_from=tuple(a for a, _, _ in points),
         check_to=tuple(b for _, b, _ in points),
+        check_before=tuple(before),
+        check_after=tuple(after),
         palm_frame=palm_frame,
         jacobian_rows=int(jacobian_rows),
         jacobian_pairs=int(jacobian_pairs),
@@ -234,6 +263,7 @@ def build_problem(
         carried_active=jnp.asarray(carried_active),
         carrying=jnp.asarray(carrying),
         margin=jnp.asarray(margin),
+        sweep=jnp.asarray(float(sweep)),
         obstacles=obstacles,
         spheres=model,
         carried_up=jnp.zeros(3) if carried_up is None else jnp.asarray(carried_up, float),
@@ -341,25 +371,88 @@ def tilt_row(robot: Robot, problem: PlanningProblem, q: Array, c: int | Array) -
     return TILT_LEVER * tilt_excess(robot, problem, q, c, TILT_SLACK_DEG)[None]
 
 
-def collision_rows_at(robot: Robot, problem: PlanningProblem, q: Array, c: int | Array) -> Array:
+def _chord_bounds(robot: Robot, problem: PlanningProblem, Q: Array):
+    """Per check point, sphere and obstacle: its clearance ``f`` (C, S, O), +inf where the
+    pair is not checked there, and a lower bound on the clearance along the straight path of
+    the sphere's centre to the check points before and after it along the path (the start,
+    with the first one's obstacles, before the first) (2, C, S, O) [m].
+
+    An obstacle is convex, so the clearance is a convex function along a straight line and
+    lies above its tangents at both ends: ``f(t) >= f_a + g_a t`` and ``f(t) >= f_b - g_b (1 -
+    t)`` on the chord ``t`` in [0, 1] from a to b (``g`` the clearance gradient times the
+    chord). The bound is the lowest point of the larger of the two: the clearance at an end
+    where the motion leaves the obstacle or passes it parallel to its face, less where it
+    cuts past a corner between the ends."""
+    configs = jnp.concatenate([problem.q_start[None], check_configurations(problem, Q)])
+    first = problem.check_before.index(-1)
+    checks = jnp.concatenate([jnp.array([first]), jnp.arange(problem.num_checks)])
+
+    def at(q, c):
+        pos, rot = fk_one(robot, q, robot.aux_default)
+        centres = sphere_centres(problem.spheres, pos, rot)
+        d, grad = box_distance_and_gradient(centres, problem.obstacles)
+        mask = collision_check_at(problem, c).obstacle_mask
+        return centres, jnp.where(mask, d - problem.spheres.radius[:, None], jnp.inf), grad
+
+    centres, f, grad = jax.vmap(at)(configs, checks)  # (C + 1, S, ...), the start first
+    near = jnp.stack([jnp.array(problem.check_before), jnp.array(problem.check_after)]) + 1
+    chord = centres[near] - centres[1:][None]  # (2, C, S, 3), from here to the neighbour
+    f_a, f_b = f[1:][None], f[near]
+    g_a = jnp.einsum("kcsoi,kcsi->kcso", jnp.broadcast_to(grad[1:][None], grad[near].shape), chord)
+    g_b = jnp.einsum("kcsoi,kcsi->kcso", grad[near], chord)
+    crossing = (g_a < 0.0) & (g_b > 0.0)
+    t = jnp.clip((f_b - g_b - f_a) / jnp.where(crossing, g_a - g_b, -1.0), 0.0, 1.0)
+    low = jnp.where(crossing, f_a + g_a * t, jnp.where(g_a >= 0.0, f_a, f_b))
+    low = jnp.minimum(low, jnp.minimum(f_a, f_b))
+    # a neighbour that does not check the pair (the contact rule changes there) bounds nothing
+    low = jnp.where(jnp.isfinite(f_b), low, f_a)
+    return f[1:], low
+
+
+def sweep_allowance(robot: Robot, problem: PlanningProblem, Q: Array) -> Float[Array, "C S O"]:
+    """Per check point, sphere and obstacle: how much less clearance the straight path to its
+    neighbouring check points may have than the check point itself (``_chord_bounds``) [m],
+    added to the margin of that pair there and held constant in the linearisation (no
+    gradient): the pair's hinge is then that of the path's lower bound, and a step that moves
+    the check point off the obstacle raises the bound with it. Zero where ``problem.sweep`` is
+    0."""
+    here, low = _chord_bounds(robot, problem, jax.lax.stop_gradient(Q))
+    allowance = jnp.max(jnp.where(jnp.isfinite(here), here - low, 0.0), axis=0)
+    return jnp.where(problem.sweep > 0, jnp.maximum(allowance, 0.0), 0.0)
+
+
+def swept_clearance(robot: Robot, problem: PlanningProblem, Q: Array) -> Float[Array, ""]:
+    """The smallest lower bound on the clearance to the obstacles along the straight paths of
+    the spheres between neighbouring check points (``_chord_bounds``) [m]; +inf when
+    ``problem.sweep`` is 0."""
+    return jnp.where(problem.sweep > 0, jnp.min(_chord_bounds(robot, problem, Q)[1]), jnp.inf)
+
+
+def collision_rows_at(
+    robot: Robot, problem: PlanningProblem, q: Array, c: int | Array, allowance=None
+) -> Array:
     """The constraint rows of check point ``c``: one per sphere (robot, then carried):
     sqrt(sum of squared hinges of its pairs), all zero iff every checked pair is clear by the
-    margin [m] (``collision.collision_rows``); then the tilt row (``tilt_row``)."""
-    rows = collision_rows(robot, collision_check_at(problem, c), q, problem.margin)
+    margin [m] (``collision.collision_rows``), against the obstacles by the margin plus the
+    pair's ``allowance`` (S, O) if given (``sweep_allowance`` at ``c``); then the tilt row
+    (``tilt_row``)."""
+    check = collision_check_at(problem, c)
+    rows = collision_rows(robot, check, q, problem.margin, allowance=allowance)
     return jnp.concatenate([rows, tilt_row(robot, problem, q, c)])
 
 
 def collision_rows_and_jacobian_at(
-    robot: Robot, problem: PlanningProblem, q: Array, c
+    robot: Robot, problem: PlanningProblem, q: Array, c, allowance=None
 ) -> tuple[Array, Array]:
     """The rows and their Jacobian w.r.t. q, (R,) and (R, N): the collision rows' in closed
     form, for the problem's ``jacobian_rows`` largest rows and their ``jacobian_pairs`` deepest
     pair hinges (``collision.collision_rows_and_jacobian``), the tilt row's by forward-mode
-    differentiation of the palm's orientation."""
+    differentiation of the palm's orientation; ``allowance`` as in ``collision_rows_at``."""
     check = collision_check_at(problem, c)
     rows, jac = collision_rows_and_jacobian(
-        robot, check, q, problem.margin, problem.jacobian_rows, problem.jacobian_pairs
-    )
+        robot, check, q, problem.margin, problem.jacobian_rows, problem.jacobian_pairs,
+        allowance=allowance,
+    )  # fmt: skip
     tilt = tilt_row(robot, problem, q, c)
     tilt_jac = jax.jacfwd(lambda x: tilt_row(robot, problem, x, c))(q)
     return jnp.concatenate([rows, tilt]), jnp.concatenate([jac, tilt_jac])

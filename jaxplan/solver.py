@@ -48,6 +48,8 @@ from .problem import (
     min_clearance_at,
     pose_error_one,
     pose_residual,
+    sweep_allowance,
+    swept_clearance,
     tilt_excess,
 )
 
@@ -133,8 +135,9 @@ def _merit_parts(robot, problem, Q):
     cost = cost_residual(problem, Q)
     pose = pose_residual(robot, problem, Q)
     configs = check_configurations(problem, Q)
-    rows = jax.vmap(lambda q, c: collision_rows_at(robot, problem, q, c))(
-        configs, jnp.arange(problem.num_checks)
+    allowance = sweep_allowance(robot, problem, Q)
+    rows = jax.vmap(lambda q, c, a: collision_rows_at(robot, problem, q, c, a))(
+        configs, jnp.arange(problem.num_checks), allowance
     )
     return cost, pose, rows
 
@@ -180,8 +183,9 @@ def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Mu
     configs = check_configurations(problem, Q)
     checks = jnp.arange(problem.num_checks)
 
-    r, Jr = jax.vmap(lambda q, c: collision_rows_and_jacobian_at(robot, problem, q, c))(
-        configs, checks
+    allowance = sweep_allowance(robot, problem, Q)
+    r, Jr = jax.vmap(lambda q, c, a: collision_rows_and_jacobian_at(robot, problem, q, c, a))(
+        configs, checks, allowance
     )
     H = 0.5 * lam.mu_collision * jnp.einsum("cri,crj->cij", Jr, Jr)
     gc = 0.5 * jnp.einsum("cri,cr->ci", Jr, lam.mu_collision * r + lam.collision)
@@ -350,9 +354,9 @@ def violations(
     robot: Robot, problem: PlanningProblem, Q: Float[Array, "T N"]
 ) -> tuple[Array, Array, Array, Array]:
     """The largest palm position [m] and rotation [rad] errors at the pose waypoints, the
-    smallest checked clearance over the check points [m], and the largest tilt of the carried
-    object beyond its bound (``problem.tilt_excess``, a cosine): what ``solve`` judges success
-    by."""
+    smallest checked clearance over the check points and, to the obstacles, along the path
+    between them (``problem.swept_clearance``) [m], and the largest tilt of the carried object
+    beyond its bound (``problem.tilt_excess``, a cosine): what ``solve`` judges success by."""
     pos, rot = _pose_errors(pose_residual(robot, problem, Q))
     configs = check_configurations(problem, Q)
     clearance = jnp.min(
@@ -360,6 +364,7 @@ def violations(
             configs, jnp.arange(problem.num_checks)
         )
     )
+    clearance = jnp.minimum(clearance, swept_clearance(robot, problem, Q))
     tilt = jnp.max(
         jax.vmap(lambda q, c: tilt_excess(robot, problem, q, c))(
             configs, jnp.arange(problem.num_checks)

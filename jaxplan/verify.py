@@ -93,6 +93,13 @@ class _Checker:
         mujoco.mj_kinematics(model, data)
         mujoco.mj_collision(model, data)
 
+    def object_distance(self, geom: int) -> float:
+        """Distance from the pick object to ``geom`` in the current state [m], capped at 1 m."""
+        return min(
+            mujoco.mj_geomDistance(self.model, self.data, int(g), geom, 1.0, None)
+            for g in np.flatnonzero(self.obj_geom)
+        )
+
     def carried_tilt_deg(self, grasp: Grasp) -> float:
         """Tilt of the carried object's start-vertical axis from the vertical in the current
         state [deg] (the palm frame keeps the world's up of the grasp)."""
@@ -229,7 +236,10 @@ def verify_execution(
     to the release: joint limits at every tick, and contacts along the ticks and the straight
     lines between them (sampled to ``resolution``), under the same contact rule in time as the
     simulation: the object is carried from ``close_tick`` on, may touch its pick support until
-    ``pick_support_until`` and the place support from ``place_support_from`` [s]. The spline
+    ``pick_support_until`` [s] and only until it first lifts off (gets farther from it than
+    ``PENETRATION_TOLERANCE``: set down on the table again, it would be dragged over it), and
+    the place support from ``place_support_from`` [s] and only from its last approach on (the
+    last time it was farther than that). The spline
     between the waypoints is not their straight interpolation, which ``verify_trajectory``
     checks: a corner it cuts is found here. The carried object's tilt stays within
     ``tilt_limit_deg`` at every tick."""
@@ -248,6 +258,7 @@ def verify_execution(
     joints = np.asarray(joint_values(robot, jnp.asarray(q)))
     worst, tilted = None, False
     partners = {}
+    lifted, place_touches, last_away = False, [], -1.0
     for k in range(len(q) - 1):
         t = k / rate
         carrying = k >= close_tick
@@ -255,7 +266,7 @@ def verify_execution(
             carrying=carrying,
             hand_object=True,
             object_rests=not carrying,
-            pick_support=carrying and t <= pick_support_until,
+            pick_support=carrying and t <= pick_support_until and not lifted,
             place_support=carrying and t >= place_support_from,
         )
         if allowed not in partners:
@@ -266,9 +277,18 @@ def verify_execution(
                 (1 - alpha) * joints[k] + alpha * joints[k + 1],
                 grasp.palm_T_object if carrying else None,
             )
-            if carrying and alpha == 0 and not tilted:
-                where = f"at {t:.2f} s (timed trajectory)"
-                tilted = check.tilt_problem(grasp, tilt_limit_deg, where, problems)
+            if carrying and alpha == 0:
+                if not tilted:
+                    where = f"at {t:.2f} s (timed trajectory)"
+                    tilted = check.tilt_problem(grasp, tilt_limit_deg, where, problems)
+                if not lifted and check.object_distance(check.pick_support) > PENETRATION_TOLERANCE:
+                    lifted = True
+                if allowed.place_support:
+                    gap = check.object_distance(check.place_support)
+                    if gap > PENETRATION_TOLERANCE:
+                        last_away = t
+                    elif gap < 0.0:
+                        place_touches.append((t, gap))
             contact = check.worst_disallowed(partners[allowed], carrying)
             if contact is not None:
                 break
@@ -282,6 +302,13 @@ def verify_execution(
         )
         if len(problems) >= 10:
             break
+    early = [(t, gap) for t, gap in place_touches if t < last_away]
+    if early:
+        t, gap = min(early, key=lambda x: x[1])
+        problems.append(
+            f"timed trajectory: the object touches its place support ({round(gap, 4)} m) at "
+            f"{t:.2f} s, before its last approach to it ({last_away:.2f} s)"
+        )
     return Verification(
-        ok=not problems, problems=tuple(problems), pose_errors={}, worst_contact=worst
+        ok=not problems, problems=tuple(problems[:10]), pose_errors={}, worst_contact=worst
     )
