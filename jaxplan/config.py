@@ -112,6 +112,12 @@ class SeedingConfig:
     """Std of the Gaussian noise added to seed waypoints, per joint [m, rad]."""
     ik_solver: SolverConfig = dataclasses.field(default_factory=lambda: IK_SOLVER)
     """IK solver settings."""
+    rounds: int = 2
+    """Rounds of seeds: a task that no seed of a round plans (no executable plan; without
+    simulation, no verified one) is planned again with new seeds, up to this many rounds in
+    all, as a robot would replan; its planning time includes every round. On the harder varied
+    tasks a task's success flips with the seeds' numerics (H100 against H200) where few of its
+    seeds converge."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -167,7 +173,7 @@ _SOLVER_LATER = {"stop_fraction": 1.0}
 """``SolverConfig`` fields added after records were written, with the value that a record
 without them means (it is left out of a record that has it, so old trial keys stay)."""
 
-_BEFORE = {"sweep": 0}
+_BEFORE = {"sweep": 0, "rounds": 1}
 """Flat names added later whose default changed what a plan does: a record without one means
 this value (the runs before it), and one that has it leaves it out at this value."""
 

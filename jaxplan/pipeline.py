@@ -36,6 +36,7 @@ from .planner import (
     pick_candidates,
     place_candidates,
     prepare,
+    seed_integer,
 )
 from .progress import Progress, silent
 from .rollout import Tolerances, Verdict, evaluate, fastest_executable
@@ -165,21 +166,54 @@ def plan_many(
     tasks = [None] * len(scenes) if tasks is None else list(tasks)
     if len(tasks) != len(scenes):
         raise ConfigurationError(f"{len(tasks)} tasks given for {len(scenes)} scenes")
+    plans = _plan_round(scenes, mode, num_seeds, key, config, mesh, tasks, progress)
+    for round_ in range(1, config.seeding.rounds):
+        failed = [i for i, p in enumerate(plans) if not p.success]
+        if not failed:
+            break
+        progress(
+            "retry", f"{len(failed)} task(s) planned again with new seeds (round {round_ + 1})"
+        )
+        again = _plan_round(
+            [scenes[i] for i in failed], mode, num_seeds, round_key(key, round_), config, mesh,
+            [tasks[i] for i in failed], progress, size=len(scenes),
+        )  # fmt: skip
+        for i, p in zip(failed, again, strict=True):
+            spent = plans[i].planning_time_s + plans[i].simulation_time_s
+            plans[i] = dataclasses.replace(p, planning_time_s=spent + p.planning_time_s)
+    done = sum(p.success for p in plans)
+    progress("done", f"{done} of {len(plans)} task(s) planned")
+    return plans
+
+
+def round_key(key: int | jax.Array, round_: int) -> int:
+    """The seed of a later round of seeds (``SeedingConfig.rounds``): round 0 is ``key``'s."""
+    if round_ == 0:
+        return seed_integer(key)
+    return int(np.random.SeedSequence([seed_integer(key), round_]).generate_state(1)[0] >> 1)
+
+
+def _plan_round(
+    scenes, mode, num_seeds, key, config, mesh, tasks, progress, size: int | None = None
+) -> list[Plan]:
+    """One round of seeds for every task (``plan_many`` without the later rounds). ``size``:
+    the solves are padded to this many tasks (the last one repeated, planned once), so that a
+    later round of fewer tasks runs the first round's compiled calls."""
     preps = [
         prepare(sc, mode, num_seeds, key, config, task, progress)
         for sc, task in zip(scenes, tasks, strict=True)
     ]
+    size = max(size or len(preps), len(preps))
+    padded = preps + [preps[-1]] * (size - len(preps))
     if mode == "one-step":
-        candidates = one_step_candidates(preps, mesh, progress)
-        plans = [_finish(p, c, True, progress) for p, c in zip(preps, candidates, strict=True)]
+        candidates = one_step_candidates(padded, mesh, progress)
+        plans = [_finish(p, c, True, progress) for p, c in zip(preps, candidates, strict=False)]
     else:
         # the classical two-step: the pick plan is chosen on its own (the cheapest one that
         # MuJoCo verifies), then every seed plans the place from where it ends (and from
         # another grasp's pick plan where no place succeeds)
-        picks = pick_candidates(preps, mesh, progress)
-        plans = _two_step_places(preps, picks, mesh, progress)
-    done = sum(p.success for p in plans)
-    progress("done", f"{done} of {len(plans)} task(s) planned")
+        picks = pick_candidates(padded, mesh, progress)[: len(preps)]
+        plans = _two_step_places(preps, picks, mesh, progress, size)
     return plans
 
 
@@ -207,13 +241,14 @@ TWO_STEP_GRASP_TRIES = 3
 """Two-step: grasps tried, one pick plan each, until the place planned from its end succeeds."""
 
 
-def _two_step_places(preps, picks, mesh, progress) -> list[Plan]:
+def _two_step_places(preps, picks, mesh, progress, size: int | None = None) -> list[Plan]:
     """Two-step, the place: planned from where the chosen pick plan ends (``choose_pick_plan``);
     where no place plan of that grasp succeeds, from the next verified pick plan of another
     grasp (at most ``TWO_STEP_GRASP_TRIES`` grasps), as a pick-and-place pipeline does that
     checks the place before it commits to a grasp (a tall object grasped low may not fit
     under the board above its rack). A retry plans the place of the tasks that need one,
-    repeated to the batch's task count, so that it runs the compiled call of the first."""
+    repeated to the batch's task count (or ``size``), so that it runs the compiled call of the
+    first."""
     pick_grasps = [p.grasp_of_seed.copy() for p in preps]
     tried: list[set[int]] = [set() for _ in preps]
     plans: list[Plan | None] = [None] * len(preps)
@@ -230,7 +265,7 @@ def _two_step_places(preps, picks, mesh, progress) -> list[Plan]:
             progress("verify", f"{len(todo)} place(s) failed: the next pick plan, another grasp")
         else:
             progress("verify", "the pick plans, cheapest first, until one passes")
-        order = todo + [todo[0]] * (len(preps) - len(todo))
+        order = todo + [todo[0]] * ((size or len(preps)) - len(todo))
         found = place_candidates(
             [preps[i] for i in order], [picks[i] for i in order],
             [choices[i][0] for i in order], mesh, progress,

@@ -5,6 +5,8 @@ Every number here comes from the collision kernel the solver runs (``jaxplan.col
 contacts, and the reference clearances against the solver's rows.
 """
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -26,10 +28,19 @@ from jaxplan.collision import (
     obstacles_from_model,
     robot_spheres,
     rounded_box,
+    sphere_centres,
     sphere_model,
     sphere_pair_clearance,
 )
-from jaxplan.problem import build_problem, collision_rows_at, min_clearance_at
+from jaxplan.kinematics import fk_one
+from jaxplan.problem import (
+    _chord_bounds,
+    build_problem,
+    check_configurations,
+    collision_rows_at,
+    min_clearance_at,
+    sweep_allowance,
+)
 
 SHAPES_XML = """
 <mujoco>
@@ -430,3 +441,42 @@ def test_obstacles_in_slots_change_no_clearance_and_share_one_structure(scene, r
                             in_axes=(None, 0)))  # fmt: skip
     for a, b in zip(rows(plain, qs), rows(padded, qs), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_the_swept_bound_is_below_the_clearance_all_along_each_chord(scene, robot):
+    """``problem._chord_bounds``: for random waypoints near the table, each sphere's bound on
+    its clearance to each obstacle along the straight line of its centre to the next check
+    point is at most the clearance at 201 points of that line (ground truth by sampling), and
+    it is tight for some (the bound is not vacuous)."""
+    obstacles = scene.obstacles().without(scene.pick_object)
+    problem = build_problem(robot, scene.spheres, obstacles, scene.q_start, 3, [],
+                            interp_points=2, margin=0.005, sweep=1)  # fmt: skip
+    Q = random_configurations(robot, 3, seed=5)
+    Q[:, 0], Q[:, 1] = np.array([0.3, 0.45, 0.4]), np.array([0.0, 0.1, -0.1])
+    Q = jnp.asarray(Q)
+    here, low = (np.asarray(x) for x in _chord_bounds(robot, problem, Q))
+    configs = np.asarray(check_configurations(problem, Q))
+    centres = np.stack([
+        np.asarray(sphere_centres(problem.spheres, *fk_one(robot, jnp.asarray(q), robot.aux_default)))
+        for q in configs
+    ])  # fmt: skip
+    radius = np.asarray(problem.spheres.radius)
+    t = np.linspace(0.0, 1.0, 201)[:, None, None]
+    tight = 0
+    for c, after in enumerate(problem.check_after):
+        if after == c:
+            continue
+        line = (1 - t) * centres[c][None] + t * centres[after][None]  # (201, S, 3)
+        d, _ = box_distance_and_gradient(jnp.asarray(line.reshape(-1, 3)), problem.obstacles)
+        d = np.asarray(d).reshape(len(t), len(radius), -1) - radius[None, :, None]
+        checked = np.isfinite(here[c])
+        truth = d.min(axis=0)[checked]
+        bound = low[1, c][checked]
+        assert np.all(bound <= truth + 1e-9)
+        tight += int(np.sum(np.abs(bound - truth) < 1e-3))
+        assert np.all(bound <= here[c][checked] + 1e-12)
+    assert tight > 100
+    allowance = np.asarray(sweep_allowance(robot, problem, Q))
+    assert allowance.shape == here.shape and np.all(allowance >= 0)
+    off = dataclasses.replace(problem, sweep=jnp.asarray(0.0))
+    assert np.all(np.asarray(sweep_allowance(robot, off, Q)) == 0)

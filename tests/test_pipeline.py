@@ -327,3 +327,37 @@ def test_another_pick_object_plans_without_recompiling():
     before = jaxplan.solve_seeds._cache_size()
     plan(bottle, num_seeds=SEEDS, key=1, config=config)
     assert jaxplan.solve_seeds._cache_size() == before
+
+
+def test_a_task_no_seed_plans_is_planned_again_with_new_seeds(scene, monkeypatch):
+    """``SeedingConfig.rounds``: the first task of two is made to fail its first round; only it
+    is planned again, with the next round's seeds, padded to the first round's task count (the
+    same compiled calls), and its planning time is that of both rounds."""
+    calls = []
+    real = pipeline._plan_round
+
+    def first_fails(scenes, mode, num_seeds, key, config, mesh, tasks, progress, size=None):
+        out = real(scenes, mode, num_seeds, key, config, mesh, tasks, progress, size)
+        if not calls:
+            out[0] = dataclasses.replace(out[0], best=None)
+        calls.append((len(scenes), key, size, list(out)))  # plan_many replaces in its list
+        return out
+
+    monkeypatch.setattr(pipeline, "_plan_round", first_fails)
+    config = PlanConfig().replace(simulate=False)
+    planned = plan_many([scene, scene], num_seeds=SEEDS, key=0, config=config)
+    assert [(n, k, s) for n, k, s, _ in calls] == [(2, 0, None), (1, pipeline.round_key(0, 1), 2)]
+    first, second = calls[0][3][0], calls[1][3][0]
+    assert planned[0].success and planned[1] is calls[0][3][1]
+    assert not np.array_equal(second.waypoints, first.waypoints)  # new seeds
+    np.testing.assert_array_equal(planned[0].waypoints, second.waypoints)
+    assert planned[0].planning_time_s == pytest.approx(
+        first.planning_time_s + first.simulation_time_s + second.planning_time_s
+    )
+    plan_many([scene], num_seeds=SEEDS, config=config.replace(rounds=1))
+    assert len(calls) == 3  # one round only
+
+
+def test_round_keys_differ_and_the_first_is_the_key():
+    keys = [pipeline.round_key(7, r) for r in range(4)]
+    assert keys[0] == 7 and len(set(keys)) == 4 and all(0 <= k < 2**63 for k in keys)

@@ -138,3 +138,22 @@ def test_the_carried_object_pressed_into_its_support_is_rejected(
         contact = report.worst_contact
         assert task.pick_object in contact[:2] and task.pick_support in contact[:2]
         assert contact[2] < -PENETRATION_TOLERANCE
+
+
+def test_the_carried_object_set_back_down_after_lift_off_is_rejected(task, scene, approach):
+    """The independent check's rule: the carried object may touch the table it is lifted from
+    only until it first lifts off. Lifted 1 cm and set back down 1 mm into the table (which
+    passes while it has not left the table: the test above) it would be dragged over it."""
+    grasp, waypoints = approach
+    q_pick = waypoints[2]
+    q_up = _ik(scene.robot, q_pick, grasp.pick_pos + np.array([0.0, 0.0, 0.01]), grasp.pick_rot)
+    q_down = _ik(scene.robot, q_pick, grasp.pick_pos - [0.0, 0.0, 0.001], grasp.pick_rot)
+    s = np.linspace(0.0, 1.0, 11)[:, None]
+    lift, set_down = (1 - s) * q_pick + s * q_up, (1 - s) * q_up + s * q_down
+    only_lift = verify_execution(task, lift, 100.0, 0, 10, 1e9, 1e9, grasp)
+    assert only_lift.ok, only_lift.problems
+    q_ref = np.concatenate([lift, set_down[1:]])
+    report = verify_execution(task, q_ref, 100.0, 0, len(q_ref) - 1, 1e9, 1e9, grasp)
+    assert not report.ok
+    contact = report.worst_contact
+    assert task.pick_object in contact[:2] and task.pick_support in contact[:2]
