@@ -166,7 +166,7 @@ def plan_many(
     tasks = [None] * len(scenes) if tasks is None else list(tasks)
     if len(tasks) != len(scenes):
         raise ConfigurationError(f"{len(tasks)} tasks given for {len(scenes)} scenes")
-    plans = _plan_round(scenes, mode, num_seeds, key, config, mesh, tasks, progress)
+    plans = plan_round(scenes, mode, num_seeds, key, config, mesh, tasks, progress)
     for round_ in range(1, config.seeding.rounds):
         failed = [i for i, p in enumerate(plans) if not p.success]
         if not failed:
@@ -174,7 +174,7 @@ def plan_many(
         progress(
             "retry", f"{len(failed)} task(s) planned again with new seeds (round {round_ + 1})"
         )
-        again = _plan_round(
+        again = plan_round(
             [scenes[i] for i in failed], mode, num_seeds, round_key(key, round_), config, mesh,
             [tasks[i] for i in failed], progress, size=len(scenes),
         )  # fmt: skip
@@ -193,7 +193,7 @@ def round_key(key: int | jax.Array, round_: int) -> int:
     return int(np.random.SeedSequence([seed_integer(key), round_]).generate_state(1)[0] >> 1)
 
 
-def _plan_round(
+def plan_round(
     scenes, mode, num_seeds, key, config, mesh, tasks, progress, size: int | None = None
 ) -> list[Plan]:
     """One round of seeds for every task (``plan_many`` without the later rounds). ``size``:

@@ -371,7 +371,7 @@ def tilt_row(robot: Robot, problem: PlanningProblem, q: Array, c: int | Array) -
     return TILT_LEVER * tilt_excess(robot, problem, q, c, TILT_SLACK_DEG)[None]
 
 
-def _chord_bounds(robot: Robot, problem: PlanningProblem, Q: Array):
+def chord_bounds(robot: Robot, problem: PlanningProblem, Q: Array):
     """Per check point, sphere and obstacle: its clearance ``f`` (C, S, O), +inf where the
     pair is not checked there, and a lower bound on the clearance along the straight path of
     the sphere's centre to the check points before and after it along the path (the start,
@@ -411,21 +411,21 @@ def _chord_bounds(robot: Robot, problem: PlanningProblem, Q: Array):
 
 def sweep_allowance(robot: Robot, problem: PlanningProblem, Q: Array) -> Float[Array, "C S O"]:
     """Per check point, sphere and obstacle: how much less clearance the straight path to its
-    neighbouring check points may have than the check point itself (``_chord_bounds``) [m],
+    neighbouring check points may have than the check point itself (``chord_bounds``) [m],
     added to the margin of that pair there and held constant in the linearisation (no
     gradient): the pair's hinge is then that of the path's lower bound, and a step that moves
     the check point off the obstacle raises the bound with it. Zero where ``problem.sweep`` is
     0."""
-    here, low = _chord_bounds(robot, problem, jax.lax.stop_gradient(Q))
+    here, low = chord_bounds(robot, problem, jax.lax.stop_gradient(Q))
     allowance = jnp.max(jnp.where(jnp.isfinite(here), here - low, 0.0), axis=0)
     return jnp.where(problem.sweep > 0, jnp.maximum(allowance, 0.0), 0.0)
 
 
 def swept_clearance(robot: Robot, problem: PlanningProblem, Q: Array) -> Float[Array, ""]:
     """The smallest lower bound on the clearance to the obstacles along the straight paths of
-    the spheres between neighbouring check points (``_chord_bounds``) [m]; +inf when
+    the spheres between neighbouring check points (``chord_bounds``) [m]; +inf when
     ``problem.sweep`` is 0."""
-    return jnp.where(problem.sweep > 0, jnp.min(_chord_bounds(robot, problem, Q)[1]), jnp.inf)
+    return jnp.where(problem.sweep > 0, jnp.min(chord_bounds(robot, problem, Q)[1]), jnp.inf)
 
 
 def collision_rows_at(

@@ -11,7 +11,8 @@ execution time and the lowest-cost verified seed's (and whether that one was exe
 The summary compares the modes on the tasks where both found an executable plan: the ratio of
 one-step to two-step execution time per task (median, mean) and of their means (the issue's
 goal: at most 0.70; the paper: 20.15 s / 26.96 s = 0.75). Results are saved after every batch
-(atomically); ``--resume`` keeps the tasks already in ``--out``. Run from the repository root::
+(atomically); ``--resume`` keeps the tasks already in ``--out``; ``--task-ids`` plans the listed
+task seeds instead of a range. Run from the repository root::
 
     python scripts/bench_execution.py --tasks 100                       # this CPU (slow)
     python scripts/bench_execution.py --tasks 100 --seeds 64 --task-batch 25 --device gpu
@@ -50,6 +51,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--tasks", type=int, default=100, help="randomised tasks (seeds 0..N-1)")
     parser.add_argument("--first-task", type=int, default=0, help="seed of the first task")
+    parser.add_argument(
+        "--task-ids", type=int, nargs="+", default=None, metavar="SEED",
+        help="these task seeds instead of --first-task and --tasks (e.g. an earlier run's failures)",
+    )  # fmt: skip
     parser.add_argument("--seeds", type=int, default=16, help="planner seeds per task")
     parser.add_argument("--task-batch", type=int, default=10, help="tasks per compiled call")
     parser.add_argument("--candidates", type=int, default=8, help="simulated seeds per plan")
@@ -76,6 +81,11 @@ def parse_args(argv=None) -> argparse.Namespace:
             parser.error(f"--{name.replace('_', '-')} must be at least 1")
     if args.first_task < 0:
         parser.error("--first-task must be >= 0")
+    if args.task_ids is not None:
+        if min(args.task_ids) < 0:
+            parser.error("--task-ids must be >= 0")
+        args.task_ids = list(dict.fromkeys(args.task_ids))  # in order, each once
+        args.tasks, args.first_task = len(args.task_ids), args.task_ids[0]
     if args.out is None:
         args.out = Path("results") / "bench_execution.json"
     return args
@@ -234,7 +244,7 @@ def main(argv=None) -> None:
     tasks: dict[str, dict] = {}
     if args.resume and args.out.is_file():
         tasks = json.loads(args.out.read_text()).get("tasks", {})
-    wanted = [args.first_task + i for i in range(args.tasks)]
+    wanted = args.task_ids or [args.first_task + i for i in range(args.tasks)]
     todo = [s for s in wanted if str(s) not in tasks]
     start = time.perf_counter()
 
@@ -245,6 +255,7 @@ def main(argv=None) -> None:
             "settings": {
                 "tasks": args.tasks,
                 "first_task": args.first_task,
+                "task_ids": args.task_ids,
                 "seeds": args.seeds,
                 "task_batch": args.task_batch,
                 "candidates": args.candidates,

@@ -34,9 +34,9 @@ from jaxplan.collision import (
 )
 from jaxplan.kinematics import fk_one
 from jaxplan.problem import (
-    _chord_bounds,
     build_problem,
     check_configurations,
+    chord_bounds,
     collision_rows_at,
     min_clearance_at,
     sweep_allowance,
@@ -444,7 +444,7 @@ def test_obstacles_in_slots_change_no_clearance_and_share_one_structure(scene, r
 
 
 def test_the_swept_bound_is_below_the_clearance_all_along_each_chord(scene, robot):
-    """``problem._chord_bounds``: for random waypoints near the table, each sphere's bound on
+    """``problem.chord_bounds``: for random waypoints near the table, each sphere's bound on
     its clearance to each obstacle along the straight line of its centre to the next check
     point is at most the clearance at 201 points of that line (ground truth by sampling), and
     it is tight for some (the bound is not vacuous)."""
@@ -454,7 +454,7 @@ def test_the_swept_bound_is_below_the_clearance_all_along_each_chord(scene, robo
     Q = random_configurations(robot, 3, seed=5)
     Q[:, 0], Q[:, 1] = np.array([0.3, 0.45, 0.4]), np.array([0.0, 0.1, -0.1])
     Q = jnp.asarray(Q)
-    here, low = (np.asarray(x) for x in _chord_bounds(robot, problem, Q))
+    here, low = (np.asarray(x) for x in chord_bounds(robot, problem, Q))
     configs = np.asarray(check_configurations(problem, Q))
     centres = np.stack([
         np.asarray(sphere_centres(problem.spheres, *fk_one(robot, jnp.asarray(q), robot.aux_default)))

@@ -334,7 +334,7 @@ def test_a_task_no_seed_plans_is_planned_again_with_new_seeds(scene, monkeypatch
     is planned again, with the next round's seeds, padded to the first round's task count (the
     same compiled calls), and its planning time is that of both rounds."""
     calls = []
-    real = pipeline._plan_round
+    real = pipeline.plan_round
 
     def first_fails(scenes, mode, num_seeds, key, config, mesh, tasks, progress, size=None):
         out = real(scenes, mode, num_seeds, key, config, mesh, tasks, progress, size)
@@ -343,7 +343,7 @@ def test_a_task_no_seed_plans_is_planned_again_with_new_seeds(scene, monkeypatch
         calls.append((len(scenes), key, size, list(out)))  # plan_many replaces in its list
         return out
 
-    monkeypatch.setattr(pipeline, "_plan_round", first_fails)
+    monkeypatch.setattr(pipeline, "plan_round", first_fails)
     config = PlanConfig().replace(simulate=False)
     planned = plan_many([scene, scene], num_seeds=SEEDS, key=0, config=config)
     assert [(n, k, s) for n, k, s, _ in calls] == [(2, 0, None), (1, pipeline.round_key(0, 1), 2)]
