@@ -471,11 +471,14 @@ def _result(
     )
 
 
+@jax.jit
 def solve(
     robot: Robot, problem: PlanningProblem, Q0: Float[Array, "T N"], config: SolverConfig
 ) -> SolveResult:
     """Optimise one seed ``Q0`` (T, N) until it is done or the outer iterations run out (no
-    ``stop_fraction``: that is a batch's). Pure; jit and vmap it from outside."""
+    ``stop_fraction``: that is a batch's). Pure and jitted: compiled once per problem structure
+    (unjitted, its while loop would be traced and compiled at every call); vmap it from
+    outside."""
 
     def keep_going(carry):
         k, state = carry

@@ -332,7 +332,8 @@ def test_another_pick_object_plans_without_recompiling():
 def test_a_task_no_seed_plans_is_planned_again_with_new_seeds(scene, monkeypatch):
     """``SeedingConfig.rounds``: the first task of two is made to fail its first round; only it
     is planned again, with the next round's seeds, padded to the first round's task count (the
-    same compiled calls), and its planning time is that of both rounds."""
+    same compiled calls), and its planning time is that of both rounds. Two seeds a task: the
+    shapes of ``test_batched_tasks_equal_single_plans_and_do_not_recompile``'s calls."""
     calls = []
     real = pipeline.plan_round
 
@@ -345,7 +346,7 @@ def test_a_task_no_seed_plans_is_planned_again_with_new_seeds(scene, monkeypatch
 
     monkeypatch.setattr(pipeline, "plan_round", first_fails)
     config = PlanConfig().replace(simulate=False)
-    planned = plan_many([scene, scene], num_seeds=SEEDS, key=0, config=config)
+    planned = plan_many([scene, scene], num_seeds=2, key=0, config=config)
     assert [(n, k, s) for n, k, s, _ in calls] == [(2, 0, None), (1, pipeline.round_key(0, 1), 2)]
     first, second = calls[0][3][0], calls[1][3][0]
     assert planned[0].success and planned[1] is calls[0][3][1]
@@ -354,7 +355,7 @@ def test_a_task_no_seed_plans_is_planned_again_with_new_seeds(scene, monkeypatch
     assert planned[0].planning_time_s == pytest.approx(
         first.planning_time_s + first.simulation_time_s + second.planning_time_s
     )
-    plan_many([scene], num_seeds=SEEDS, config=config.replace(rounds=1))
+    plan_many([scene], num_seeds=2, config=config.replace(rounds=1))
     assert len(calls) == 3  # one round only
 
 

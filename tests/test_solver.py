@@ -11,12 +11,11 @@ from conftest import random_configurations
 
 import jaxplan
 from jaxplan import collision
+from jaxplan import problem as problem_module
 from jaxplan.problem import (
     TILT_SLACK_DEG,
     build_problem,
     check_configurations,
-    collision_rows_and_jacobian_at,
-    collision_rows_at,
     min_clearance_at,
     tilt_excess,
     tilt_row,
@@ -29,6 +28,11 @@ from jaxplan.solver import (
     solve,
     solve_seeds,
 )
+
+# jitted once per problem structure: run eagerly, each call dispatched its hundreds of
+# operations one by one (the central differences call it 16 times a configuration)
+collision_rows_at = jax.jit(problem_module.collision_rows_at)
+collision_rows_and_jacobian_at = jax.jit(problem_module.collision_rows_and_jacobian_at)
 
 CONFIG = SolverConfig(
     outer_iterations=12,
@@ -79,8 +83,9 @@ def test_block_tridiagonal_solve_matches_dense():
 def test_equality_constrained_optimum(scene, robot):
     """One palm pose at the last waypoint and nothing in the way: the optimum is a straight line
     in joint space with equal steps, its end on the pose, and the cost gradient at the end
-    orthogonal to the pose constraint's null space (first-order optimality)."""
-    T = 4
+    orthogonal to the pose constraint's null space (first-order optimality).
+    The shapes of ``test_vmap_equals_loop_and_no_recompilation``'s problem (one compiled solve)."""
+    T = 3
     q0 = scene.q_start
     goal = q0 + np.array([0.2, -0.1, 0.3, 0.1, -0.4, 0.3, 0.2, -0.2])
     pos, rot = _palm_target(robot, goal)
@@ -160,10 +165,11 @@ def test_vmap_equals_loop_and_no_recompilation(scene, robot):
 
 
 def test_unreachable_pose_is_not_a_success(scene, robot):
-    T, q0 = 2, scene.q_start
+    """The shapes of ``test_vmap_equals_loop_and_no_recompilation``'s problem."""
+    T, q0 = 3, scene.q_start
     rot = np.eye(3)
     problem = _problem(
-        scene, _far_obstacle(), T, [(T, np.array([0.3, 0.0, 2.5]), rot)], interp_points=0
+        scene, _far_obstacle(), T, [(T, np.array([0.3, 0.0, 2.5]), rot)], interp_points=1
     )
     result = solve(robot, problem, jnp.asarray(np.tile(q0, (T, 1))), CONFIG)
     assert int(result.status) != Status.CONVERGED
