@@ -115,9 +115,7 @@ class SeedingConfig:
     rounds: int = 2
     """Rounds of seeds: a task that no seed of a round plans (no executable plan; without
     simulation, no verified one) is planned again with new seeds, up to this many rounds in
-    all, as a robot would replan; its planning time includes every round. On the harder varied
-    tasks a task's success flips with the seeds' numerics (H100 against H200) where few of its
-    seeds converge."""
+    all, as a robot would replan; its planning time includes every round."""
 
 
 @dataclasses.dataclass(frozen=True)
