@@ -5,11 +5,12 @@
 #   bash run.sh FIRST TASKS PROCS LIMIT_S
 # The run whose logs lie beside this file wrote 28 files under $OUT, of which the device tool
 # brought back 8 (logs only: it returns a limited number of files); this version packs them
-# into one archive, results.tgz, every 30 s.
+# into one archive, results.tgz, every 30 s. The compilation cache lies in the repository's
+# ignored .jax_cache/, which the device machine keeps between calls while it stays warm.
 first=$1; total=$2; procs=$3; limit=$4
 site=$(mktemp -d)  # the carried wheels are installed here
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target "$site" .whl/*.whl || exit 1
-export PYTHONPATH=$site:$PWD JAX_DEFAULT_MATMUL_PRECISION=highest XLA_PYTHON_CLIENT_PREALLOCATE=false PYTHONUNBUFFERED=1
+export PYTHONPATH=$site:$PWD JAX_DEFAULT_MATMUL_PRECISION=highest XLA_PYTHON_CLIENT_PREALLOCATE=false PYTHONUNBUFFERED=1 JAXPLAN_CACHE_DIR=$PWD/.jax_cache
 nvidia-smi --query-gpu=name --format=csv,noheader
 work=$(mktemp -d)
 pack() { tar czf "$OUT/.results.tgz" -C "$work" . && mv "$OUT/.results.tgz" "$OUT/results.tgz"; }
