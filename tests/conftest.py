@@ -1,14 +1,20 @@
 """Shared fixtures. Precision checks run in float64."""
 
+import atexit
 import os
+import shutil
+import tempfile
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-# no persistent compilation cache in the tests (plan() turns one on by default): every test
-# session compiles from scratch, in this process and in the command-line processes it starts,
-# and the user's own cache is left alone
-os.environ["JAXPLAN_NO_CACHE"] = "1"
+# the persistent compilation cache (plan() turns it on) in a folder of this session's own:
+# every session compiles from scratch and the user's cache is left alone, while the processes
+# the tests start (the Ray workers, command-line runs) load what this process compiled, as the
+# processes of a user's cluster share a cache
+os.environ.pop("JAXPLAN_NO_CACHE", None)
+os.environ["JAXPLAN_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxplan-test-cache-")
+atexit.register(shutil.rmtree, os.environ["JAXPLAN_CACHE_DIR"], ignore_errors=True)
 
-import jax
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 

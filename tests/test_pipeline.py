@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import jaxplan
-from jaxplan import pipeline, plan_file, planner
+from jaxplan import pipeline, plan_file, planner, program_store
 from jaxplan.choices import MODES
 from jaxplan.config import PlanConfig
 from jaxplan.pipeline import plan, plan_many
@@ -24,6 +24,12 @@ from jaxplan.task import resolve_task
 from jaxplan.verify import verify_trajectory
 
 SEEDS = 8  # every seed converges on the default scene in both modes (8 of 8 at this revision)
+
+
+def solver_programs() -> tuple[int, int]:
+    """The solver's compiled programs so far: jit's (a call outside the program store) and the
+    store's (``program_store``: on with the compilation cache, as in these tests)."""
+    return planner.solve_seeds._cache_size(), program_store.events["compiled"]
 
 
 @pytest.fixture(scope="module")
@@ -157,9 +163,9 @@ def test_batched_tasks_equal_single_plans_and_do_not_recompile(scene):
     for a, b in zip(together, alone, strict=True):
         np.testing.assert_allclose(a.waypoints, b.waypoints, atol=1e-6)
         np.testing.assert_array_equal(a.status, b.status)
-    before = planner.solve_seeds._cache_size()
+    before = solver_programs()
     plan(random_scene(3, scene), num_seeds=2, key=5, config=config)
-    assert planner.solve_seeds._cache_size() == before
+    assert solver_programs() == before
 
 
 def _raised_table_scene(scene, height):
@@ -248,9 +254,9 @@ def test_planning_on_the_perceived_scene_succeeds_on_the_real_one(plans, scene, 
     task = perceived_task(scene, seed=0)  # what the command plans on (its --seed is 0)
     assert task.truth is not None and task.pick_support != task.truth.pick_support
     assert len(task.obstacles) != len(task.truth.obstacles)
-    compiled = planner.solve_seeds._cache_size()
+    compiled = solver_programs()
     assert cli.main(["plan", "--perceive", "--seeds", str(SEEDS), "--out", str(tmp_path)]) == 0
-    assert planner.solve_seeds._cache_size() == compiled  # no new solver program
+    assert solver_programs() == compiled  # no new solver program
     record = json.loads((tmp_path / "plan.json").read_text())
     assert record["perceived"] and record["status"] == "success"
     plan_file.validate(record)
@@ -324,9 +330,9 @@ def test_another_pick_object_plans_without_recompiling():
     assert tasks[0].object_spheres.radius.shape != tasks[1].object_spheres.radius.shape
     config = PlanConfig().replace(simulate=False, verify_candidates=1)
     plan(can, num_seeds=SEEDS, key=1, config=config)
-    before = jaxplan.solve_seeds._cache_size()
+    before = solver_programs()
     plan(bottle, num_seeds=SEEDS, key=1, config=config)
-    assert jaxplan.solve_seeds._cache_size() == before
+    assert solver_programs() == before
 
 
 def test_a_task_no_seed_plans_is_planned_again_with_new_seeds(scene, monkeypatch):

@@ -113,10 +113,22 @@ def test_the_key_follows_structure_shapes_and_dtypes():
     assert program_store.program_key("other", tree, leaves) != base
 
 
+@pytest.fixture
+def jax_cache_dir():
+    """Sets JAX's own compilation cache folder for a test (this test session's tests configure
+    one as soon as they plan) and restores it after."""
+    configured = jax.config.jax_compilation_cache_dir
+    yield lambda path: jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_compilation_cache_dir", configured)
+
+
 @pytest.mark.parametrize("value", ["1", "yes"])
-def test_the_folder_follows_the_cache_switch(monkeypatch, tmp_path, value):
-    monkeypatch.setenv("JAXPLAN_CACHE_DIR", str(tmp_path))
+def test_the_folder_follows_the_cache_switch(monkeypatch, tmp_path, value, jax_cache_dir):
+    jax_cache_dir(None)
+    monkeypatch.setenv("JAXPLAN_CACHE_DIR", str(tmp_path / "ours"))
     monkeypatch.delenv("JAXPLAN_NO_CACHE", raising=False)
-    assert program_store.folder() == tmp_path / "programs"
+    assert program_store.folder() == tmp_path / "ours" / "programs"
+    jax_cache_dir(str(tmp_path / "jax"))  # a folder the user configured in JAX itself wins
+    assert program_store.folder() == tmp_path / "jax" / "programs"
     monkeypatch.setenv("JAXPLAN_NO_CACHE", value)
     assert program_store.folder() is None
