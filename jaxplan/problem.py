@@ -75,6 +75,11 @@ class PlanningProblem:
     point."""
     jacobian_pairs: int = _static()
     """Sphere pairs (the deepest ones among those rows') whose hinges enter that Jacobian."""
+    sweep: int = _static()
+    """1: the path between neighbouring check points is checked against the obstacles too
+    (``sweep_allowance``); 0: the check points alone. Static: with 0 the bound's work (the
+    clearances and their gradients at every check point and its neighbours) is left out of the
+    compiled program, not computed and discarded."""
 
     q_start: Float[Array, " N"]
     """Fixed start configuration [m, rad]."""
@@ -100,9 +105,6 @@ class PlanningProblem:
     """Whether the object is in the hand at each check point."""
     margin: Float[Array, ""]
     """Collision margin: every checked pair must be at least this far apart [m]."""
-    sweep: Float[Array, ""]
-    """1: the path between neighbouring check points is checked against the obstacles too
-    (``sweep_allowance``); 0: the check points alone."""
     obstacles: Obstacles
     """The scene's obstacles (the masks above select among them)."""
     spheres: SphereModel
@@ -251,6 +253,7 @@ def build_problem(
         palm_frame=palm_frame,
         jacobian_rows=int(jacobian_rows),
         jacobian_pairs=int(jacobian_pairs),
+        sweep=int(sweep),
         q_start=jnp.asarray(q_start),
         weights=jnp.asarray(weights),
         q_lower=robot.q_lower,
@@ -263,7 +266,6 @@ def build_problem(
         carried_active=jnp.asarray(carried_active),
         carrying=jnp.asarray(carrying),
         margin=jnp.asarray(margin),
-        sweep=jnp.asarray(float(sweep)),
         obstacles=obstacles,
         spheres=model,
         carried_up=jnp.zeros(3) if carried_up is None else jnp.asarray(carried_up, float),
@@ -416,16 +418,21 @@ def sweep_allowance(robot: Robot, problem: PlanningProblem, Q: Array) -> Float[A
     gradient): the pair's hinge is then that of the path's lower bound, and a step that moves
     the check point off the obstacle raises the bound with it. Zero where ``problem.sweep`` is
     0."""
+    if not problem.sweep:
+        shape = (problem.num_checks, *problem.spheres.radius.shape, *problem.obstacles.radius.shape)
+        return jnp.zeros(shape, Q.dtype)
     here, low = chord_bounds(robot, problem, jax.lax.stop_gradient(Q))
     allowance = jnp.max(jnp.where(jnp.isfinite(here), here - low, 0.0), axis=0)
-    return jnp.where(problem.sweep > 0, jnp.maximum(allowance, 0.0), 0.0)
+    return jnp.maximum(allowance, 0.0)
 
 
 def swept_clearance(robot: Robot, problem: PlanningProblem, Q: Array) -> Float[Array, ""]:
     """The smallest lower bound on the clearance to the obstacles along the straight paths of
     the spheres between neighbouring check points (``chord_bounds``) [m]; +inf when
     ``problem.sweep`` is 0."""
-    return jnp.where(problem.sweep > 0, jnp.min(chord_bounds(robot, problem, Q)[1]), jnp.inf)
+    if not problem.sweep:
+        return jnp.asarray(jnp.inf, Q.dtype)
+    return jnp.min(chord_bounds(robot, problem, Q)[1])
 
 
 def collision_rows_at(

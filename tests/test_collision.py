@@ -478,5 +478,5 @@ def test_the_swept_bound_is_below_the_clearance_all_along_each_chord(scene, robo
     assert tight > 100
     allowance = np.asarray(sweep_allowance(robot, problem, Q))
     assert allowance.shape == here.shape and np.all(allowance >= 0)
-    off = dataclasses.replace(problem, sweep=jnp.asarray(0.0))
+    off = dataclasses.replace(problem, sweep=0)
     assert np.all(np.asarray(sweep_allowance(robot, off, Q)) == 0)
