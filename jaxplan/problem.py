@@ -388,20 +388,33 @@ def chord_bounds(robot: Robot, problem: PlanningProblem, Q: Array):
     configs = jnp.concatenate([problem.q_start[None], check_configurations(problem, Q)])
     first = problem.check_before.index(-1)
     checks = jnp.concatenate([jnp.array([first]), jnp.arange(problem.num_checks)])
+    # the points along the path, the start (0) first: each one's neighbours before and after
+    before = np.array([0] + [c + 1 for c in problem.check_before])
+    after = np.array([first + 1] + [c + 1 for c in problem.check_after])
+    centres = jax.vmap(
+        lambda q: sphere_centres(problem.spheres, *fk_one(robot, q, robot.aux_default))
+    )(configs)  # (C + 1, S, 3)
 
-    def at(q, c):
-        pos, rot = fk_one(robot, q, robot.aux_default)
-        centres = sphere_centres(problem.spheres, pos, rot)
-        d, grad = box_distance_and_gradient(centres, problem.obstacles)
+    def at(x, c, to_before, to_after):
+        # the clearance and its slopes along the chords to both neighbours: the gradient is
+        # dotted where it is made, never stored per pair
+        d, grad = box_distance_and_gradient(x, problem.obstacles)
         mask = collision_check_at(problem, c).obstacle_mask
-        return centres, jnp.where(mask, d - problem.spheres.radius[:, None], jnp.inf), grad
+        f = jnp.where(mask, d - problem.spheres.radius[:, None], jnp.inf)
+        slope = lambda v: jnp.einsum("soi,si->so", grad, v)  # noqa: E731
+        return f, slope(to_before), slope(to_after)
 
-    centres, f, grad = jax.vmap(at)(configs, checks)  # (C + 1, S, ...), the start first
-    near = jnp.stack([jnp.array(problem.check_before), jnp.array(problem.check_after)]) + 1
-    chord = centres[near] - centres[1:][None]  # (2, C, S, 3), from here to the neighbour
+    f, slope_before, slope_after = jax.vmap(at)(
+        centres, checks, centres[before] - centres, centres[after] - centres
+    )
+    near = np.stack([before[1:], after[1:]])  # (2, C): each check point's two neighbours
     f_a, f_b = f[1:][None], f[near]
-    g_a = jnp.einsum("kcsoi,kcsi->kcso", jnp.broadcast_to(grad[1:][None], grad[near].shape), chord)
-    g_b = jnp.einsum("kcsoi,kcsi->kcso", grad[near], chord)
+    g_a = jnp.stack([slope_before[1:], slope_after[1:]])
+    # at the neighbour, along the same chord: the neighbour's slope back towards this point,
+    # negated (the last check point is its own successor: a chord of length 0, slope 0)
+    g_b = -jnp.stack([slope_after[near[0]], slope_before[near[1]]])
+    own = (near == np.arange(1, len(before))[None])[:, :, None, None]
+    g_b = jnp.where(own, 0.0, g_b)
     crossing = (g_a < 0.0) & (g_b > 0.0)
     t = jnp.clip((f_b - g_b - f_a) / jnp.where(crossing, g_a - g_b, -1.0), 0.0, 1.0)
     low = jnp.where(crossing, f_a + g_a * t, jnp.where(g_a >= 0.0, f_a, f_b))
