@@ -32,6 +32,7 @@ everything checked, ``check_everything``) calls them too.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from pathlib import Path
 
@@ -488,6 +489,26 @@ def _balanced_owners(
     return lists
 
 
+@functools.lru_cache(maxsize=32)
+def _partner_table(
+    pairs: tuple[tuple[int, int, bool], ...], num_spheres: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The padded partner table of ``pairs`` (``_balanced_owners``): partner, valid and
+    needs-carry arrays (S, K), read-only. Kept per pair list: a task's problems (every grasp's,
+    each a few) share one robot and one carried sphere count, so one table."""
+    lists = _balanced_owners(list(pairs), num_spheres)
+    width = max(1, max(len(x) for x in lists))
+    partner = np.zeros((num_spheres, width), np.int32)
+    valid = np.zeros((num_spheres, width), bool)
+    needs_carry = np.zeros((num_spheres, width), bool)
+    for s, items in enumerate(lists):
+        for k, (other, needs) in enumerate(items):
+            partner[s, k], valid[s, k], needs_carry[s, k] = other, True, needs
+    for table in (partner, valid, needs_carry):
+        table.flags.writeable = False
+    return partner, valid, needs_carry
+
+
 def sphere_model(
     spheres: RobotSpheres,
     robot: Robot,
@@ -518,14 +539,7 @@ def sphere_model(
         pairs += [
             (s, num_robot + o, True) for o in range(k) for s in range(num_robot) if not hand[s]
         ]
-    lists = _balanced_owners(pairs, len(body))
-    width = max(1, max(len(x) for x in lists))
-    partner = np.zeros((len(body), width), np.int32)
-    valid = np.zeros((len(body), width), bool)
-    needs_carry = np.zeros((len(body), width), bool)
-    for s, items in enumerate(lists):
-        for k, (other, needs) in enumerate(items):
-            partner[s, k], valid[s, k], needs_carry[s, k] = other, True, needs
+    partner, valid, needs_carry = _partner_table(tuple(pairs), len(body))
     return SphereModel(
         body=jnp.asarray(body.astype(np.int32)),
         center=jnp.asarray(center),

@@ -379,7 +379,10 @@ def _pre_pose(robot, q: np.ndarray, offsets: np.ndarray) -> np.ndarray:
 
 
 def _translated_each(robot, q: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    return np.stack([translated(robot, qi, o) for qi, o in zip(q, offsets, strict=True)])
+    """Configurations (S, N), each moved by its own offset (S, 3) (``seeds.translated``)."""
+    if len(q) != len(offsets):
+        raise ValueError(f"{len(q)} configurations but {len(offsets)} offsets")
+    return translated(robot, q, offsets)
 
 
 _SOLVED: set = set()

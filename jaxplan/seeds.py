@@ -67,14 +67,17 @@ base's x and y (world axes) and the arm lift (world z)."""
 
 def translated(robot: Robot, q: np.ndarray, offset: np.ndarray) -> np.ndarray:
     """Configurations ``q`` (..., N) with the palm moved by the world translation ``offset``
-    (3,) [m] at the same orientation: the base takes the horizontal part, the arm lift the
-    vertical part (clipped to its limits, where the move is then not exact)."""
+    (3,) or one per configuration (..., 3) [m] at the same orientation: the base takes the
+    horizontal part, the arm lift the vertical part (clipped to its limits, where the move is
+    then not exact)."""
     names = robot.planning_joint_names
     x, y, lift = (names.index(n) for n in (BASE_X, BASE_Y, ARM_LIFT))
+    offset = np.asarray(offset, dtype=float)
+    lo, hi = float(robot.q_lower[lift]), float(robot.q_upper[lift])
     out = np.array(q, dtype=float, copy=True)
-    out[..., x] += offset[0]
-    out[..., y] += offset[1]
-    out[..., lift] = np.clip(out[..., lift] + offset[2], robot.q_lower[lift], robot.q_upper[lift])
+    out[..., x] += offset[..., 0]
+    out[..., y] += offset[..., 1]
+    out[..., lift] = np.clip(out[..., lift] + offset[..., 2], lo, hi)
     return out
 
 
@@ -99,6 +102,7 @@ class BaseRouter:
 
     def __init__(self, obstacles: Obstacles, inflation: float = FOOTPRINT_INFLATION):
         self.frames = []  # (centre (2,), axes (2, 2) rows u and v, half extents (2,))
+        self._routes: dict[tuple[bytes, bytes], np.ndarray] = {}  # route's answers
         center, rot, half = (
             np.asarray(x, float) for x in (obstacles.center, obstacles.rot, obstacles.half)
         )
@@ -180,6 +184,14 @@ class BaseRouter:
         footprints, ends excluded; none where the straight line is clear or no path is found.
         An end inside a footprint (the base at a pick reaches under a table top) first moves
         straight out of it."""
+        key = (np.asarray(a, float).tobytes(), np.asarray(b, float).tobytes())
+        if key not in self._routes:  # seeds share their anchors' IK solutions: route each once
+            path = self._route(np.asarray(a, float), np.asarray(b, float))
+            path.flags.writeable = False
+            self._routes[key] = path
+        return self._routes[key]
+
+    def _route(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         if self._clear(a, b, ()):
             return np.zeros((0, 2))
         a_out, b_out = self._out_of(a), self._out_of(b)
