@@ -37,6 +37,20 @@ def test_unknown_command_lists_the_choices(args):
     assert "summary" in result.stderr
 
 
+def test_python_m_jaxplan_is_the_command_line():
+    """``python -m jaxplan`` runs ``jaxplan.cli.main``: the same help, the same exit codes."""
+    as_module = subprocess.run(
+        [sys.executable, "-m", "jaxplan", "--help"], capture_output=True, text=True, timeout=600
+    )
+    assert as_module.returncode == 0, as_module.stderr
+    assert as_module.stdout == _jaxplan("--help").stdout
+    assert as_module.stdout.startswith("usage: jaxplan")
+    unknown = subprocess.run(
+        [sys.executable, "-m", "jaxplan", "frobnicate"], capture_output=True, text=True, timeout=600
+    )
+    assert unknown.returncode == 2 and "summary" in unknown.stderr
+
+
 def test_help_imports_nothing_heavy():
     """``--help`` of every command builds the parser without JAX, MuJoCo or the planner (so it
     answers at once), and shows examples and defaults."""
