@@ -153,8 +153,9 @@ def _merit(robot, problem, Q, lam: _Multipliers) -> Array:
 
 def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Multipliers):
     """Gauss-Newton normal equations of the cost and collision terms: block diagonal D
-    (T, n, n), super-diagonal U (T-1, n, n), gradient g (T, n) and their merit; and the pose
-    errors e (P, 6) with their Jacobians J (P, 6, n) (the step enforces them separately)."""
+    (T, n, n), super-diagonal U (T-1, n, n), gradient g (T, n) and their merit; the pose
+    errors e (P, 6) with their Jacobians J (P, 6, n) (the step enforces them separately); and
+    the collision rows r (C, R) they were linearised from (``_merit_parts``' rows)."""
     T, n = Q.shape
     dtype = Q.dtype
     w2 = problem.weights**2
@@ -202,7 +203,7 @@ def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Mu
     if T > 1:
         both = (a > 0) & (b > a)
         U = U.at[jnp.clip(a - 1, 0, T - 2)].add(jnp.where(both, wa * wb, 0.0)[:, None, None] * H)
-    return D, U, g, merit, e, J
+    return D, U, g, merit, e, J, r
 
 
 def block_tridiagonal_solve(D: Array, U: Array, b: Array) -> Array:
@@ -294,35 +295,47 @@ def _gauss_newton(robot, problem, Q, lam, config: SolverConfig):
     """Levenberg-Marquardt SQP steps: the collision and cost terms are linearised into the
     damped block-tridiagonal normal equations, the pose equalities are enforced to first order
     exactly in every step; a step is accepted if it lowers the exact-penalty merit
-    ``cost + collision AL terms + pose_merit_weight * sum_p ||e_p||``."""
-    _T, n = Q.shape
+    ``cost + collision AL terms + pose_merit_weight * sum_p ||e_p||``. Returns the last
+    accepted waypoints with their pose errors and collision rows (``_merit_parts``').
+
+    The linearisation is written once, in the loop: its first pass linearises the start
+    (no step, accepted whatever the merit, the damping kept), each later one a trial step.
+    One copy of it in the program instead of two (start and trial) is about a third less to
+    trace and compile."""
+    n = Q.shape[1]
     idx = jnp.array(problem.pose_waypoints, dtype=jnp.int32) - 1
 
     def linearise(Q):
-        D, U, g, merit, e, J = _normal_equations(robot, problem, Q, lam)
+        D, U, g, merit, e, J, r = _normal_equations(robot, problem, Q, lam)
         merit = merit + config.pose_merit_weight * jnp.sum(jnp.linalg.norm(e, axis=-1))
-        return D, U, g, merit, e, J
+        return D, U, g, merit, e, J, r
 
-    def step(_, state):
-        Q, (D, U, g, merit, e, J), damping = state
+    def step(k, state):
+        Q, (D, U, g, merit, e, J, r), damping = state
+        first = k == 0
         diag = jnp.diagonal(D, axis1=1, axis2=2)
         damped = D + (damping * diag + 1e-9)[:, :, None] * jnp.eye(n)
         delta = bounded_step(damped, U, g, idx, e, J, Q, problem.q_lower, problem.q_upper)
-        Q_new = _project(problem, Q + delta)
+        Q_new = jnp.where(first, Q, _project(problem, Q + delta))
         lin_new = linearise(Q_new)
-        accept = lin_new[3] < merit
+        accept = first | (lin_new[3] < merit)
         lin = jax.tree_util.tree_map(
-            lambda a, b: jnp.where(accept, a, b), lin_new, (D, U, g, merit, e, J)
+            lambda a, b: jnp.where(accept, a, b), lin_new, (D, U, g, merit, e, J, r)
         )
-        return (
-            jnp.where(accept, Q_new, Q),
-            lin,
-            jnp.where(accept, damping * 0.3, damping * 5.0),
-        )
+        damping = jnp.where(first, damping, jnp.where(accept, damping * 0.3, damping * 5.0))
+        return jnp.where(accept, Q_new, Q), lin, damping
 
-    state = (Q, linearise(Q), jnp.asarray(config.damping, Q.dtype))
-    state = jax.lax.fori_loop(0, config.inner_iterations, step, state)
-    return state[0]
+    # what the first pass steps from: zeros (its step is discarded) of the linearisation's
+    # shapes, the rows' those of the multipliers
+    T, P = Q.shape[0], len(problem.pose_waypoints)
+    zeros = lambda *shape: jnp.zeros(shape, Q.dtype)  # noqa: E731
+    blank = (
+        zeros(T, n, n), zeros(max(T - 1, 0), n, n), zeros(T, n), zeros(),
+        zeros(P, 6), zeros(P, 6, n), jnp.zeros_like(lam.collision),
+    )  # fmt: skip
+    state = (Q, blank, jnp.asarray(config.damping, Q.dtype))
+    Q, lin, _ = jax.lax.fori_loop(0, config.inner_iterations + 1, step, state)
+    return Q, lin[4], lin[6]
 
 
 def _lbfgs(robot, problem, Q, lam, config: SolverConfig):
@@ -340,7 +353,8 @@ def _lbfgs(robot, problem, Q, lam, config: SolverConfig):
         return _project(problem, optax.apply_updates(x, updates)), state
 
     Q, _ = jax.lax.fori_loop(0, config.inner_iterations, step, (Q, state))
-    return Q
+    _, pose, rows = _merit_parts(robot, problem, Q)
+    return Q, pose, rows
 
 
 def _pose_errors(pose: Array) -> tuple[Array, Array]:
@@ -414,8 +428,7 @@ def _outer_step(
     seed that has stopped keeps its state."""
     inner = _lbfgs if config.inner == "lbfgs" else _gauss_newton
     lam = state.lam
-    Q = inner(robot, problem, state.Q, lam, config)
-    _, pose, rows = _merit_parts(robot, problem, Q)
+    Q, pose, rows = inner(robot, problem, state.Q, lam, config)
     v_pose = jnp.max(jnp.abs(pose), initial=0.0)
     v_col = jnp.max(rows, initial=0.0)
     grow = lambda mu, worse: jnp.where(  # noqa: E731
