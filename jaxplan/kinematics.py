@@ -507,6 +507,11 @@ def fk_one(robot: Robot, q: Array, aux: Array) -> tuple[Array, Array]:
     """World positions (B, 3) and rotations (B, 3, 3) of every body; any batch shape of q, with
     ``aux`` given (no checks, no jit, stacked in one step: for use inside a caller's traced code;
     ``forward_kinematics`` is the checked, compiled form)."""
+    return _fk_stacked(robot, q, aux)
+
+
+@jax.jit
+def _fk_stacked(robot: Robot, q: Array, aux: Array) -> tuple[Array, Array]:
     return _stack_poses(*_fk_lists(robot, q, aux), q.shape[:-1])
 
 
