@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh
+from jaxtyping import Array
 
 from . import program_store
 from .choices import MODES
@@ -121,16 +122,18 @@ def trajectory_problems(
     return problems
 
 
-def _stack(items):
-    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *items)
+@jax.jit
+def _stacked_and_gathered(items: tuple[PlanningProblem, ...], index: Array) -> PlanningProblem:
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs)[index], *items)
 
 
 def select_problems(items: list[PlanningProblem], index) -> PlanningProblem:
     """``items[index[0]], items[index[1]], ...`` stacked along a new leading axis: the few
     distinct items are stacked once, then gathered (stacking one copy per seed costs an XLA
-    concatenation of as many operands, whose compile time grows faster than the seed count)."""
-    index = jnp.asarray(np.asarray(index, dtype=np.int32))
-    return jax.tree_util.tree_map(lambda x: x[index], _stack(items))
+    concatenation of as many operands, whose compile time grows faster than the seed count),
+    in one compiled call (run op by op, every leaf's stack and gather would be a program of
+    its own to compile in a new process)."""
+    return _stacked_and_gathered(tuple(items), jnp.asarray(np.asarray(index, dtype=np.int32)))
 
 
 def ik_solutions(

@@ -19,7 +19,6 @@ import numpy as np
 from .contacts import Allowed
 from .grasps import Grasp
 from .kinematics import joint_values, mat_to_quat
-from .problem import rotation_log
 from .task import Task
 
 POSITION_TOLERANCE = 1e-3
@@ -47,6 +46,14 @@ class Verification:
     """``pick``/``place`` -> palm position [m] and rotation [rad] error."""
     worst_contact: tuple[str, str, float] | None
     """The deepest disallowed contact found: geom names and distance [m] (negative)."""
+
+
+def rotation_angle(rot: np.ndarray) -> float:
+    """The angle of a rotation matrix [rad], 0 to pi: through MuJoCo's quaternion of it
+    (``mju_mat2Quat``), ``2 atan2(|v|, |w|)``, precise near 0 and near pi alike."""
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot, dtype=np.float64).reshape(9))
+    return float(2.0 * np.arctan2(np.linalg.norm(quat[1:]), abs(quat[0])))
 
 
 def samples_for(q_a: np.ndarray, q_b: np.ndarray, resolution: float) -> int:
@@ -187,7 +194,7 @@ def verify_trajectory(
         palm_pos = check.data.xpos[check.palm]
         palm_rot = check.data.xmat[check.palm].reshape(3, 3)
         err_p = float(np.linalg.norm(palm_pos - pos))
-        err_r = float(np.linalg.norm(rotation_log(jnp.asarray(rot.T @ palm_rot))))
+        err_r = rotation_angle(rot.T @ palm_rot)
         pose_errors[label] = (err_p, err_r)
         if err_p > POSITION_TOLERANCE or err_r > ROTATION_TOLERANCE:
             problems.append(f"{label} pose error {err_p * 1e3:.2f} mm, {err_r:.4f} rad")

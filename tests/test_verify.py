@@ -8,7 +8,27 @@ import numpy as np
 import pytest
 
 import jaxplan
-from jaxplan.verify import PENETRATION_TOLERANCE, verify_execution, verify_trajectory
+from jaxplan.verify import (
+    PENETRATION_TOLERANCE,
+    rotation_angle,
+    verify_execution,
+    verify_trajectory,
+)
+
+
+def _axis_angle_matrix(axis, angle) -> np.ndarray:
+    """Rodrigues' formula, in float64."""
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-7, 1e-3, 0.3, 1.0, 2.5, np.pi - 1e-6, np.pi])
+def test_the_pose_check_measures_the_rotation_angle(angle):
+    """The rotation error the pose check compares with its tolerance is the rotation's angle,
+    precise near 0 and near pi (Rodrigues' matrices about several axes, float64)."""
+    for axis in ([1.0, 0.0, 0.0], [0.2, -0.7, 0.4], [-1.0, 1.0, 1.0]):
+        assert rotation_angle(_axis_angle_matrix(axis, angle)) == pytest.approx(angle, abs=1e-9)
 
 
 def _ik(robot, q0, pos, rot, iterations=300):
