@@ -505,8 +505,10 @@ def _stack_poses(positions, rotations, batch_shape) -> tuple[Array, Array]:
 
 def fk_one(robot: Robot, q: Array, aux: Array) -> tuple[Array, Array]:
     """World positions (B, 3) and rotations (B, 3, 3) of every body; any batch shape of q, with
-    ``aux`` given (no checks, no jit, stacked in one step: for use inside a caller's traced code;
-    ``forward_kinematics`` is the checked, compiled form)."""
+    ``aux`` given (no checks, stacked in one step: for use inside a caller's traced code;
+    ``forward_kinematics`` is the checked, compiled form). A jitted function, so that a program
+    calling it in many places traces the tree once and lowers each of its vmapped or
+    differentiated forms once."""
     return _fk_stacked(robot, q, aux)
 
 

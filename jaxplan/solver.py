@@ -300,8 +300,8 @@ def _gauss_newton(robot, problem, Q, lam, config: SolverConfig):
 
     The linearisation is written once, in the loop: its first pass linearises the start
     (no step, accepted whatever the merit, the damping kept), each later one a trial step.
-    One copy of it in the program instead of two (start and trial) is about a third less to
-    trace and compile."""
+    One copy of it in the program instead of two (start and trial): less to trace and compile
+    (``scripts/bench_compile.py``)."""
     n = Q.shape[1]
     idx = jnp.array(problem.pose_waypoints, dtype=jnp.int32) - 1
 
