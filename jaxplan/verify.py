@@ -49,10 +49,9 @@ class Verification:
 
 
 def rotation_angle(rot: np.ndarray) -> float:
-    """The angle of a rotation matrix [rad], 0 to pi: through MuJoCo's quaternion of it
-    (``mju_mat2Quat``), ``2 atan2(|v|, |w|)``, precise near 0 and near pi alike."""
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot, dtype=np.float64).reshape(9))
+    """The angle of a rotation matrix [rad], 0 to pi: through its quaternion (``mat_to_quat``,
+    MuJoCo's), ``2 atan2(|v|, |w|)``, precise near 0 and near pi alike."""
+    quat = mat_to_quat(np.ascontiguousarray(rot))
     return float(2.0 * np.arctan2(np.linalg.norm(quat[1:]), abs(quat[0])))
 
 
