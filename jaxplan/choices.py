@@ -10,5 +10,8 @@ DEVICES = ("cpu", "gpu")
 AXES = ("seeds", "solver", "waypoints", "interp")
 """What ``jaxplan sweep`` varies: the seed count, the inner solver, the number of waypoints, the
 collision check points between waypoints (``PlanConfig.problem.interp_points``)."""
+STUDY_AXES = ("grasp-speed",)
+"""What ``jaxplan sweep`` also studies, beside ``AXES``: the palm's speed at the pick of one-step
+plans (``jaxplan.grasp_speed``: each task planned once, its candidates executed at every speed)."""
 SOLVERS = ("gauss-newton", "lbfgs")
 """Inner solvers of the augmented-Lagrangian SQP."""

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .batch import add_batch_command
-from .choices import AXES, MODES
+from .choices import AXES, MODES, STUDY_AXES
 from .command_line import (
     add_command,
     backend_option,
@@ -201,6 +201,26 @@ def _sweep(args: argparse.Namespace) -> int:
     from .experiments import results_dir, run_sweep, stderr_progress
 
     _start(args, ("tasks", "seeds"), results_dir(args.out or f"sweep_{args.axis}"))
+    if args.axis == "grasp-speed":
+        from .grasp_speed import run_grasp_speed_study
+
+        _at_least_one(args, "candidates")
+        summary = run_grasp_speed_study(
+            args.out or f"sweep_{args.axis}",
+            args.values,
+            args.tasks,
+            generator=args.generator,
+            num_seeds=args.seeds,
+            candidates=args.candidates,
+            key=args.seed,
+            base_config=PlanConfig().replace(backend=args.backend),
+            progress=stderr_progress,
+        )
+        columns = ("grasp_speed", "candidates", "executable_share", "grasp_held_share",
+                   "tasks_executable", "paired_execution_time_s_mean")  # fmt: skip
+        print(_table([{c: r[c] for c in columns} for r in summary["rows"]]))
+        print(f"recommended grasp speed: {summary['recommended']} m/s ({summary['rule']})")
+        return 0
     summary = run_sweep(
         args.out or f"sweep_{args.axis}",
         args.axis,
@@ -395,16 +415,26 @@ def build_parser() -> argparse.ArgumentParser:
         "execution time and planning time (JSON, CSV, PNG under results/NAME). Resumes an "
         "interrupted run.",
         ["jaxplan sweep seeds 1 16 64 --tasks 8", "jaxplan sweep solver gauss-newton lbfgs",
-         "jaxplan sweep interp 2 5 8 --tasks 4 --out results/my_sweep"],
+         "jaxplan sweep interp 2 5 8 --tasks 4 --out results/my_sweep",
+         "jaxplan sweep grasp-speed 0.005 0.01 0.02 0.05 0.1 --tasks 20"],
     )  # fmt: skip
-    sweep.add_argument("axis", choices=AXES, help="the setting to vary")
+    sweep.add_argument("axis", choices=AXES + STUDY_AXES, help="the setting to vary")
     sweep.add_argument(
         "values",
         nargs="+",
         help="its values (seeds: 1-4096; solver: gauss-newton lbfgs; "
-        "waypoints: T >= 2; interp: >= 0)",
+        "waypoints: T >= 2; interp: >= 0; grasp-speed: palm speeds at the pick in m/s)",
     )
     sweep.add_argument("--tasks", type=int, default=8, help="randomised tasks")
+    sweep.add_argument(
+        "--generator",
+        default="random",
+        choices=("random", "varied"),
+        help="grasp-speed: the tasks (random: random_scene; varied: varied_task, the harder ones)",
+    )
+    sweep.add_argument(
+        "--candidates", type=int, default=8, help="grasp-speed: candidates executed per task"
+    )
     sweep.add_argument("--seeds", type=int, default=16, help="seeds when not swept")
     sweep.add_argument("--mode", default="one-step", choices=MODES, help="planning mode")
     sweep.add_argument("--seed", type=int, default=0, help="planner key")

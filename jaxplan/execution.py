@@ -341,3 +341,134 @@ def build_executions(
         motion_time=motion,
         ok=finite,
     )
+
+
+# --------------------------------------------------------------------------- how it moves
+
+SLOW_FRACTION = 0.1
+"""``motion_profile``: the base counts as slow below this fraction of its peak speed."""
+REST_SPEED = 1e-3
+"""``motion_profile``: every planning joint's reference speed below this is at rest [m/s or
+rad/s]."""
+MIN_STOP_S = 0.1
+"""``motion_profile``: a stop is a rest of at least this long between start and place [s]."""
+
+
+@dataclasses.dataclass(frozen=True)
+class MotionProfile:
+    """How one timed execution moves: the commanded reference from the start until the robot
+    arrives at the place (the release tick), at the control rate."""
+
+    time_s: np.ndarray
+    """(K,) tick times [s]."""
+    base_speed: np.ndarray
+    """(K,) the base's planar speed [m/s]."""
+    palm_speed: np.ndarray
+    """(K,) the palm's speed in the world [m/s]."""
+    peak_base_speed: float
+    """Largest base speed [m/s]."""
+    slow_time_s: float
+    """Time the base moves below ``SLOW_FRACTION`` of its peak speed (the start and the end
+    included) [s]."""
+    stops: int
+    """Rests of the whole robot (every planning joint below ``REST_SPEED``) of at least
+    ``MIN_STOP_S``, between the start and the arrival at the place."""
+    stop_time_s: float
+    """Their total duration [s]."""
+    motion_time_s: float
+    """Duration of the motion (to the release tick) [s]."""
+
+    def record(self, rate_hz: float = 10.0) -> dict:
+        """Its numbers and the two speed curves resampled at ``rate_hz`` (a small JSON
+        record)."""
+        tick = float(self.time_s[1] - self.time_s[0])
+        step = max(1, round(1.0 / (tick * rate_hz)))
+        return {
+            "peak_base_speed": self.peak_base_speed,
+            "slow_time_s": self.slow_time_s,
+            "stops": self.stops,
+            "stop_time_s": self.stop_time_s,
+            "motion_time_s": self.motion_time_s,
+            "slow_fraction": SLOW_FRACTION,
+            "curve_time_s": self.time_s[::step].round(3).tolist(),
+            "base_speed": self.base_speed[::step].round(4).tolist(),
+            "palm_speed": self.palm_speed[::step].round(4).tolist(),
+        }
+
+
+def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
+    """(start, end) of each run of True in a 1-D boolean array (end exclusive)."""
+    edges = np.diff(np.concatenate([[0], flags.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
+
+
+def motion_profile(robot: Robot, ex: Execution, index: int = 0) -> MotionProfile:
+    """The motion profile of candidate ``index`` of ``ex`` (see ``MotionProfile``): base and
+    palm speed along the reference, the time the base spends below ``SLOW_FRACTION`` of its
+    peak, and the stops of the whole robot between the start and the place (two-step stands
+    at the pick while the gripper closes; one-step passes it moving)."""
+    end = int(np.asarray(ex.release_tick)[index])
+    if end < 2:
+        raise ConfigurationError(f"candidate {index} has no motion to profile (timing failed)")
+    q = np.asarray(ex.q_ref[index])[:end]
+    qd = np.asarray(ex.qd_ref[index])[:end]
+    t = np.arange(end) / ex.rate
+    base = np.hypot(qd[:, 0], qd[:, 1])
+    palm, _ = frame_pose(robot, jnp.asarray(q), PALM_FRAME)
+    palm = np.asarray(palm)
+    palm_speed = np.linalg.norm(np.gradient(palm, 1.0 / ex.rate, axis=0), axis=1)
+    peak = float(base.max())
+    slow = float(np.sum(base < SLOW_FRACTION * peak)) / ex.rate if peak > 0 else end / ex.rate
+    rest = np.max(np.abs(qd), axis=1) < REST_SPEED
+    shortest = int(np.ceil(MIN_STOP_S * ex.rate - 1e-9))
+    stops = [(a, b) for a, b in _runs(rest) if a > 0 and b < end and b - a >= shortest]
+    return MotionProfile(
+        time_s=t,
+        base_speed=base,
+        palm_speed=palm_speed,
+        peak_base_speed=peak,
+        slow_time_s=slow,
+        stops=len(stops),
+        stop_time_s=float(sum(b - a for a, b in stops)) / ex.rate,
+        motion_time_s=end / ex.rate,
+    )
+
+
+GRASP_DIRECTIONS = ("along the approach", "lifting", "sideways")
+"""``palm_motion_at_grasp``: the classes of the palm's motion while the gripper closes."""
+
+
+def palm_motion_at_grasp(robot: Robot, ex: Execution, close_s: float = CLOSE_TIME_S) -> list[dict]:
+    """Per candidate: how the commanded palm moves while the gripper closes (from the closing
+    tick for ``close_s``): its speed at the closing tick [m/s], its displacement over the
+    closing time [m] split into the component along the grasp's approach (the palm's z at the
+    grasp pose, towards the object), the vertical one (world z, perpendicular to the approach)
+    and the sideways rest, and the class (``GRASP_DIRECTIONS``) of the largest of the three."""
+    rate = ex.rate
+    ticks = round(close_s * rate)
+    out = []
+    for i in range(ex.num_candidates):
+        k = int(np.asarray(ex.close_tick)[i])
+        last = min(k + ticks, ex.num_ticks - 1)
+        window = np.asarray(ex.q_ref[i])[[max(k - 1, 0), k, min(k + 1, ex.num_ticks - 1), last]]
+        pos, _ = frame_pose(robot, jnp.asarray(window), PALM_FRAME)
+        pos = np.asarray(pos)
+        speed = float(np.linalg.norm(pos[2] - pos[0]) * rate / 2.0)
+        move = pos[3] - pos[1]
+        approach = np.asarray(ex.palm_pick_rot)[i][:, 2]
+        up = np.array([0.0, 0.0, 1.0]) - approach * approach[2]  # vertical, across the approach
+        up = up / np.linalg.norm(up) if np.linalg.norm(up) > 1e-6 else np.zeros(3)
+        along, lift = float(move @ approach), float(move @ up)
+        side = float(np.linalg.norm(move - along * approach - lift * up))
+        parts = (abs(along), abs(lift), side)
+        out.append(
+            {
+                "speed_at_close": speed,
+                "displacement": float(np.linalg.norm(move)),
+                "along_approach": along,
+                "vertical": lift,
+                "sideways": side,
+                "direction": GRASP_DIRECTIONS[int(np.argmax(parts))],
+            }
+        )
+    return out

@@ -206,7 +206,10 @@ class TrialStore:
 
 
 @dataclasses.dataclass(frozen=True)
-class _Trial:
+class Trial:
+    """One trial of an experiment: its stable key (``trial_key``), label, settings and what
+    runs it."""
+
     key: str
     label: str
     settings: dict
@@ -224,7 +227,7 @@ def stderr_progress(done: int, total: int, message: str) -> None:
 
 def _run_trials(
     store: TrialStore,
-    trials: Sequence[_Trial],
+    trials: Sequence[Trial],
     meta: Mapping[str, Any],
     progress: Progress | None,
     warmup: bool,
@@ -272,15 +275,30 @@ def _outcome(result: Mapping[str, Any]) -> str:
     return text
 
 
-def plan_measurements(plan: Any, wall_time_s: float | None = None) -> dict[str, Any]:
+def plan_measurements(
+    plan: Any, wall_time_s: float | None = None, robot: Any = None
+) -> dict[str, Any]:
     """What a trial records of a plan: success, planning time [s], path length of the best seed
     (joint space, sum of step norms), execution time [s] if the plan has one, converged and
-    total seeds, the best seed and its waypoints."""
+    total seeds, the best seed and its waypoints; with a simulated execution also the task time
+    (``Plan.task_time_s``), two-step's place planning time and the returned plan's motion
+    profile (``execution.motion_profile``, given the plan's ``robot``)."""
     success = bool(plan.success)
     status = np.asarray(plan.status)
     execution = getattr(plan, "execution_time_s", None)
     waypoints = getattr(plan, "best_waypoints", None) if success else None
+    task_time = getattr(plan, "task_time_s", None)
+    executed = getattr(plan, "best_execution", None)
+    profile = None
+    if executed is not None and robot is not None:
+        from .execution import motion_profile
+
+        profile = motion_profile(robot, executed).record()
     return {
+        "task_time_s": None if task_time is None else float(task_time),
+        "simulation_time_s": getattr(plan, "simulation_time_s", None),
+        "place_planning_time_s": getattr(plan, "place_planning_time_s", None),
+        "motion_profile": profile,
         "success": success,
         "planning_time_s": float(plan.planning_time_s),
         "path_length": float(plan.path_length()) if success else None,
@@ -296,7 +314,7 @@ def plan_measurements(plan: Any, wall_time_s: float | None = None) -> dict[str, 
 def _call_planner(planner: Planner, scene, **kwargs) -> dict[str, Any]:
     start = time.perf_counter()
     plan = planner(scene, **kwargs)
-    return plan_measurements(plan, time.perf_counter() - start)
+    return plan_measurements(plan, time.perf_counter() - start, getattr(scene, "robot", None))
 
 
 def _scene_name(scene) -> str:
@@ -562,7 +580,7 @@ def run_sweep(
             scenes[seed] = random_scene(seed, base_scene)
         return scenes[seed]
 
-    trials: list[_Trial] = []
+    trials: list[Trial] = []
     for value in values:
         config, n = sweep_setting(axis, value, base_config, num_seeds, mode)
         calls = dict(mode=mode, num_seeds=n, key=key, config=config)
@@ -587,7 +605,7 @@ def run_sweep(
                 return _call_planner(planner, task_scene(seed), **calls)
 
             label = f"{axis}={value} task={seed}"
-            trials.append(_Trial(trial_key(settings, label), label, settings, run, value, warm))
+            trials.append(Trial(trial_key(settings, label), label, settings, run, value, warm))
 
     spec = {
         "experiment": "sweep",
@@ -601,14 +619,14 @@ def run_sweep(
         "base_config": config_record(base_config),
         "warmup": warmup,
     }
-    return _run_and_summarise(
+    return run_and_summarise(
         directory, trials, meta, progress, warmup,
         lambda records: _write_sweep_outputs(directory, spec, trials, records, meta),
         (plot_sweep, "sweep.png") if plot else None,
     )  # fmt: skip
 
 
-def _run_and_summarise(directory, trials, meta, progress, warmup, write, figure) -> dict[str, Any]:
+def run_and_summarise(directory, trials, meta, progress, warmup, write, figure) -> dict[str, Any]:
     """Run the trials not yet in the folder's store (``write(records)`` rewrites the outputs
     after each one), write the final outputs and, with ``figure = (plot, file name)``, draw the
     figure from ``summary.json``."""
@@ -620,7 +638,7 @@ def _run_and_summarise(directory, trials, meta, progress, warmup, write, figure)
     return summary
 
 
-def _trial_row(trial: _Trial, record: Mapping[str, Any]) -> dict[str, Any]:
+def _trial_row(trial: Trial, record: Mapping[str, Any]) -> dict[str, Any]:
     s, r = record["settings"], record["result"]
     return {
         "key": trial.key,
@@ -670,7 +688,7 @@ def _write_sweep_outputs(directory, spec, trials, records, meta) -> dict[str, An
     return summary
 
 
-def _load_summary(summary: Mapping[str, Any] | str | os.PathLike) -> dict[str, Any]:
+def load_summary(summary: Mapping[str, Any] | str | os.PathLike) -> dict[str, Any]:
     if isinstance(summary, Mapping):
         return dict(summary)
     path = Path(summary)
@@ -682,7 +700,8 @@ def _load_summary(summary: Mapping[str, Any] | str | os.PathLike) -> dict[str, A
         raise ConfigurationError(f"summary file {str(path)!r} is not valid JSON: {err}") from err
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib's pyplot on the file-only Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -691,8 +710,10 @@ def _pyplot():
     return plt
 
 
-def _save_figure(fig, png: str | os.PathLike, meta: Mapping[str, Any], source: str) -> Path:
-    plt = _pyplot()
+def save_figure(fig, png: str | os.PathLike, meta: Mapping[str, Any], source: str) -> Path:
+    """Write a figure as PNG atomically, the run metadata and its ``source`` file in the PNG's
+    text chunks, and close it."""
+    plt = pyplot()
     try:
         with atomic_output(png) as tmp:
             fig.savefig(tmp, format="png", dpi=120, metadata=png_metadata(meta, Source=source))
@@ -701,7 +722,8 @@ def _save_figure(fig, png: str | os.PathLike, meta: Mapping[str, Any], source: s
     return Path(png)
 
 
-def _footer(fig, meta: Mapping[str, Any]) -> None:
+def figure_footer(fig, meta: Mapping[str, Any]) -> None:
+    """The revision, versions and device of the run in small print at a figure's foot."""
     fig.text(
         0.01,
         0.005,
@@ -716,10 +738,10 @@ def plot_sweep(summary: Mapping[str, Any] | str | os.PathLike, png: str | os.Pat
     """Success rate, planning time (median, mean dashed, p95 band) and best execution time
     (median over tasks) against the swept value, drawn from a sweep summary (``summary.json``
     or its dict); log-2 axis for seeds, categories for the solver."""
-    data = _load_summary(summary)
+    data = load_summary(summary)
     if data.get("experiment") != "sweep":
         raise ConfigurationError("plot_sweep needs a sweep summary (experiment 'sweep')")
-    plt = _pyplot()
+    plt = pyplot()
     rows = [r for r in data["rows"] if r.get("trials")]
     axis = data["axis"]
     categorical = axis == "solver"
@@ -788,9 +810,9 @@ def plot_sweep(summary: Mapping[str, Any] | str | os.PathLike, png: str | os.Pat
         f"({done})",
         fontsize=10,
     )
-    _footer(fig, data.get("meta", {}))
+    figure_footer(fig, data.get("meta", {}))
     fig.tight_layout(rect=(0, 0.03, 1, 1))
-    return _save_figure(fig, png, data.get("meta", {}), "summary.json")
+    return save_figure(fig, png, data.get("meta", {}), "summary.json")
 
 
 # --------------------------------------------------------------------------- the paper
@@ -851,10 +873,18 @@ PAPER_COLUMNS = (
     "execution_time_s_mean",
     "execution_time_s_std",
     "execution_trials",
+    "task_time_s_mean",
+    "task_time_s_std",
+    "place_planning_time_s_mean",
+    "slow_time_s_mean",
+    "stops_mean",
     "paper_execution_time_s",
     "paper_planning_time_s",
 )
-"""Columns of the paper experiment's ``summary.csv`` (one row per mode)."""
+"""Columns of the paper experiment's ``summary.csv`` (one row per mode). The task time is
+planning, the simulated selection and execution, each measured (``Plan.task_time_s``);
+``slow_time_s``: the time the returned plan's base moves below 10 % of its peak speed, ``stops``
+its rests between start and place (``execution.motion_profile``)."""
 
 
 def run_paper_experiment(
@@ -939,7 +969,7 @@ def run_paper_experiment(
                 kwargs["task"] = perceived
         return kwargs
 
-    specs: list[_Trial] = []
+    specs: list[Trial] = []
     for mode in modes:
 
         def warm(mode=mode):
@@ -962,7 +992,7 @@ def run_paper_experiment(
                 return _call_planner(planner, scene, **plan_kwargs(mode, first_key + i))
 
             label = f"{mode} trial={i}"
-            specs.append(_Trial(trial_key(settings, label), label, settings, run, mode, warm))
+            specs.append(Trial(trial_key(settings, label), label, settings, run, mode, warm))
 
     spec = {
         "experiment": "paper",
@@ -985,11 +1015,15 @@ def run_paper_experiment(
         ),
         "warmup": warmup,
     }
-    return _run_and_summarise(
+    summary = run_and_summarise(
         directory, specs, meta, progress, warmup,
         lambda records: _write_paper_outputs(directory, spec, specs, records, meta),
         (figure_from_summary, "figure2.png") if plot else None,
     )  # fmt: skip
+    if plot:
+        for mode in modes:
+            plot_velocity_profiles(directory, mode, keys=[t.key for t in specs])
+    return summary
 
 
 def _write_paper_outputs(directory, spec, specs, records, meta) -> dict[str, Any]:
@@ -1002,12 +1036,18 @@ def _write_paper_outputs(directory, spec, specs, records, meta) -> dict[str, Any
             if t.settings["mode"] == mode and t.key in records
         ]
         ok = [r for r in results if r["success"]]
+        profiles = [r["motion_profile"] for r in ok if r.get("motion_profile")]
         entry = {
             "trials": len(results),
             "successes": len(ok),
             "planning_time_s": mean_std(r["planning_time_s"] for r in results),
             "path_length": mean_std(r["path_length"] for r in ok),
             "execution_time_s": mean_std(r["execution_time_s"] for r in ok),
+            "task_time_s": mean_std(r.get("task_time_s") for r in ok),
+            "place_planning_time_s": mean_std(r.get("place_planning_time_s") for r in ok),
+            "simulation_time_s": mean_std(r.get("simulation_time_s") for r in ok),
+            "slow_time_s": mean_std(p["slow_time_s"] for p in profiles),
+            "stops": mean_std(p["stops"] for p in profiles),
             "paper": PAPER[mode],
         }
         per_mode[mode] = entry
@@ -1022,15 +1062,23 @@ def _write_paper_outputs(directory, spec, specs, records, meta) -> dict[str, Any
                     for s in ("mean", "std")
                 },
                 "execution_trials": entry["execution_time_s"]["n"],
+                "task_time_s_mean": entry["task_time_s"]["mean"],
+                "task_time_s_std": entry["task_time_s"]["std"],
+                "place_planning_time_s_mean": entry["place_planning_time_s"]["mean"],
+                "slow_time_s_mean": entry["slow_time_s"]["mean"],
+                "stops_mean": entry["stops"]["mean"],
                 "paper_execution_time_s": PAPER[mode]["execution_time_s"],
                 "paper_planning_time_s": PAPER[mode]["planning_time_s"],
             }
         )
-    ratio = None
+    ratio = task_ratio = None
     if {"one-step", "two-step"} <= per_mode.keys():
         a = per_mode["one-step"]["execution_time_s"]["mean"]
         b = per_mode["two-step"]["execution_time_s"]["mean"]
         ratio = None if a is None or not b else a / b
+        a = per_mode["one-step"]["task_time_s"]["mean"]
+        b = per_mode["two-step"]["task_time_s"]["mean"]
+        task_ratio = None if a is None or not b else a / b
     summary = {
         **spec,
         "complete": len(records) == len(specs),
@@ -1038,6 +1086,7 @@ def _write_paper_outputs(directory, spec, specs, records, meta) -> dict[str, Any
         "trials_total": len(specs),
         "modes_summary": per_mode,
         "execution_time_ratio": ratio,
+        "task_time_ratio": task_ratio,
         "paper": PAPER,
         "paper_execution_time_ratio": PAPER["one-step"]["execution_time_s"]
         / PAPER["two-step"]["execution_time_s"],
@@ -1046,6 +1095,7 @@ def _write_paper_outputs(directory, spec, specs, records, meta) -> dict[str, Any
             "summary_csv": "summary.csv",
             "trials_csv": "trials.csv",
             "figure": "figure2.png",
+            "velocity_profiles": [f"velocity_{m}.png" for m in spec["modes"]],
             "trials": "trials/<key>.json",
         },
         "meta": dict(meta),
@@ -1062,77 +1112,110 @@ def figure_from_summary(
     summary_json: Mapping[str, Any] | str | os.PathLike, png: str | os.PathLike
 ) -> Path:
     """The paper's Figure 2 redrawn from a paper-experiment summary (``summary.json`` or its
-    dict): mean and standard deviation of the execution time per mode, the paper's means beside
-    (its standard deviations are not given as numbers)."""
-    data = _load_summary(summary_json)
+    dict): mean and standard deviation of the execution time per mode and, beside it, of the
+    task time (planning, the simulated selection and execution, each measured), the paper's
+    mean execution times beside (its standard deviations are not given as numbers)."""
+    data = load_summary(summary_json)
     if data.get("experiment") != "paper":
         raise ConfigurationError("figure_from_summary needs a paper-experiment summary")
-    plt = _pyplot()
+    plt = pyplot()
     modes = list(data["modes"])
     ours = data["modes_summary"]
     paper = data.get("paper", PAPER)
     x = np.arange(len(modes), dtype=float)
-    width = 0.36
-    fig, ax = plt.subplots(figsize=(5.6, 4.2))
-    mean = np.array(
-        [
-            np.nan
-            if ours[m]["execution_time_s"]["mean"] is None
-            else ours[m]["execution_time_s"]["mean"]
-            for m in modes
-        ]
+    width = 0.26
+
+    def stat(quantity, field, empty):
+        values = [(ours[m].get(quantity) or {}).get(field) for m in modes]
+        return np.array([empty if v is None else v for v in values], dtype=float)
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    bars = (
+        ("execution_time_s", -width, "jaxplan execution (simulated, mean ± std)", "tab:blue"),
+        ("task_time_s", 0.0, "jaxplan task: planning + selection + execution", "tab:orange"),
     )
-    std = np.array(
-        [
-            0.0
-            if ours[m]["execution_time_s"]["std"] is None
-            else ours[m]["execution_time_s"]["std"]
-            for m in modes
-        ]
-    )
-    counts = [ours[m]["execution_time_s"]["n"] for m in modes]
+    tops = []
+    for quantity, offset, label, color in bars:
+        mean, std = stat(quantity, "mean", np.nan), stat(quantity, "std", 0.0)
+        counts = [(ours[m].get(quantity) or {}).get("n", 0) for m in modes]
+        shown = np.isfinite(mean)
+        ax.bar(x[shown] + offset, mean[shown], width, yerr=std[shown], capsize=5, label=label,
+               color=color)  # fmt: skip
+        tops.append(np.where(shown, mean + std, np.nan))
+        for xi, m, sd, n in zip(x, mean, std, counts, strict=True):
+            if np.isfinite(m):
+                ax.text(xi + offset, m + sd, f"{m:.2f}\n(n={n})", ha="center", va="bottom",
+                        fontsize=7)  # fmt: skip
+            else:
+                ax.text(xi + offset, 0.5, "no times\nyet", ha="center", va="bottom",
+                        fontsize=7, color="0.3", rotation=90)  # fmt: skip
     paper_mean = np.array([paper[m]["execution_time_s"] for m in modes], dtype=float)
-    shown = np.isfinite(mean)
-    ax.bar(
-        x[shown] - width / 2,
-        mean[shown],
-        width,
-        yerr=std[shown],
-        capsize=6,
-        label="jaxplan (simulated, mean ± std)",
-        color="tab:blue",
-    )
-    ax.bar(x + width / 2, paper_mean, width, label="paper (mean)", color="0.7", hatch="//")
-    for xi, m, s, n in zip(x, mean, std, counts, strict=True):
-        if np.isfinite(m):
-            ax.text(
-                xi - width / 2, m + s, f"{m:.2f}\n(n={n})", ha="center", va="bottom", fontsize=8
-            )
-        else:
-            ax.text(
-                xi - width / 2,
-                0.5,
-                "no execution\ntimes yet",
-                ha="center",
-                va="bottom",
-                fontsize=7,
-                color="0.3",
-                rotation=90,
-            )
+    ax.bar(x + width, paper_mean, width, label="paper execution (mean)", color="0.7", hatch="//")
     for xi, m in zip(x, paper_mean, strict=True):
-        ax.text(xi + width / 2, m, f"{m:.2f}", ha="center", va="bottom", fontsize=8)
+        ax.text(xi + width, m, f"{m:.2f}", ha="center", va="bottom", fontsize=7)
     ax.set_xticks(x, modes)
     ax.set_xlim(-0.6, len(modes) - 0.4)
-    ax.set_ylabel("execution time [s]")
+    ax.set_ylabel("time [s]")
+    ratios = []
+    for name, key in (("execution", "execution_time_ratio"), ("task", "task_time_ratio")):
+        if data.get(key) is not None:
+            ratios.append(f"{name} {data[key]:.3f}")
     ax.set_title(
-        "Mean and standard deviation of execution times\n"
-        f"({data.get('trials_done')}/{data.get('trials_total')} trials)",
+        "Mean and standard deviation of execution and task times\n"
+        f"({data.get('trials_done')}/{data.get('trials_total')} trials; one-step / two-step: "
+        f"{', '.join(ratios) or '-'}; paper {PAPER['one-step']['execution_time_s'] / PAPER['two-step']['execution_time_s']:.3f})",
+        fontsize=8,
+    )
+    ax.legend(fontsize=7, loc="upper left")
+    top = np.nanmax(np.concatenate([paper_mean, *tops]))
+    ax.set_ylim(0, 1.35 * top)
+    ax.grid(True, axis="y", alpha=0.3)
+    figure_footer(fig, data.get("meta", {}))
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    return save_figure(fig, png, data.get("meta", {}), "summary.json")
+
+
+def plot_velocity_profiles(
+    directory: str | os.PathLike,
+    mode: str,
+    png: str | os.PathLike | None = None,
+    keys: Sequence[str] | None = None,
+) -> Path | None:
+    """One mode's velocity profiles from a paper experiment's stored trials (the returned
+    plans' base and palm speed along their commanded motion, ``execution.motion_profile``), one
+    thin line per trial, the mean time below 10 % of the peak base speed and the mean number of
+    stops in the title; ``DIR/velocity_<mode>.png`` by default. ``keys``: those trials only
+    (default every stored one). None when no trial of the mode has a profile."""
+    directory = Path(directory)
+    choose("mode", mode, MODES)
+    store = TrialStore(directory)
+    records = [store.get(k) for k in (store.keys() if keys is None else keys)]
+    profiles = [
+        r["result"]["motion_profile"]
+        for r in records
+        if r and r.get("settings", {}).get("mode") == mode and r["result"].get("motion_profile")
+    ]
+    if not profiles:
+        return None
+    plt = pyplot()
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for prof in profiles:
+        axes[0].plot(prof["curve_time_s"], prof["base_speed"], color="tab:blue", alpha=0.35, lw=1)
+        axes[1].plot(prof["curve_time_s"], prof["palm_speed"], color="tab:red", alpha=0.35, lw=1)
+    axes[0].set_ylabel("base speed [m/s]")
+    axes[1].set_ylabel("palm speed [m/s]")
+    axes[1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    slow = np.mean([p["slow_time_s"] for p in profiles])
+    stops = np.mean([p["stops"] for p in profiles])
+    motion = np.mean([p["motion_time_s"] for p in profiles])
+    fig.suptitle(
+        f"{mode}: {len(profiles)} executed plans; mean motion {motion:.2f} s, base below 10 % of "
+        f"its peak for {slow:.2f} s, {stops:.2f} stops",
         fontsize=9,
     )
-    ax.legend(fontsize=8, loc="upper left")
-    top = np.nanmax(np.concatenate([paper_mean, np.where(shown, mean + std, np.nan)]))
-    ax.set_ylim(0, 1.3 * top)
-    ax.grid(True, axis="y", alpha=0.3)
-    _footer(fig, data.get("meta", {}))
+    meta = next((r.get("meta", {}) for r in records if r), {})
+    figure_footer(fig, meta)
     fig.tight_layout(rect=(0, 0.03, 1, 1))
-    return _save_figure(fig, png, data.get("meta", {}), "summary.json")
+    return save_figure(fig, png or directory / f"velocity_{mode}.png", meta, "trials/")

@@ -96,6 +96,10 @@ class Plan:
     lowest_cost: int | None = None
     """What taking the lowest cost would return: the first of the verification candidates
     (cheapest converged seeds) that passes verification (None if none does)."""
+    place_planning_time_s: float | None = None
+    """Two-step: the part of ``planning_time_s`` after the pick plan was chosen: the place
+    plan's solve and verification, what a robot that plans the place where its pick stopped
+    spends in that second planning call, standing at the pick [s]; None for one-step."""
 
     @property
     def success(self) -> bool:
@@ -132,6 +136,17 @@ class Plan:
         """Simulated execution time of the returned seed [s] (None if not simulated)."""
         verdict = self.best_verdict
         return None if verdict is None else float(verdict.execution_time_s)
+
+    @property
+    def task_time_s(self) -> float | None:
+        """The whole task [s]: planning, the simulated selection of the candidates
+        (``simulation_time_s``) and the returned seed's simulated execution, each measured
+        (None if not simulated). Both modes alike: a two-step robot plans its place standing at
+        the pick (``place_planning_time_s``), so it waits for that call too."""
+        execution = self.execution_time_s
+        if execution is None:
+            return None
+        return self.planning_time_s + self.simulation_time_s + execution
 
     @property
     def best_execution(self) -> Execution | None:
@@ -265,6 +280,7 @@ def _two_step_places(preps, picks, mesh, progress, size: int | None = None) -> l
             progress("verify", f"{len(todo)} place(s) failed: the next pick plan, another grasp")
         else:
             progress("verify", "the pick plans, cheapest first, until one passes")
+            place_from = time.perf_counter()  # the pick plan is chosen: the place call begins
         order = todo + [todo[0]] * ((size or len(preps)) - len(todo))
         found = place_candidates(
             [preps[i] for i in order], [picks[i] for i in order],
@@ -272,7 +288,7 @@ def _two_step_places(preps, picks, mesh, progress, size: int | None = None) -> l
         )  # fmt: skip
         for i, c in zip(todo, found, strict=False):
             tried[i].add(int(pick_grasps[i][choices[i][0]]))
-            plans[i] = _finish(preps[i], c, choices[i][1], progress)
+            plans[i] = _finish(preps[i], c, choices[i][1], progress, place_from)
         todo = [i for i in todo if plans[i].best is None and choices[i][1]]
         if not todo:
             break
@@ -304,11 +320,47 @@ def choose_pick_plan(
     return int(order[0]), False
 
 
-def _check_executed(p: Prepared, evaluation, seeds: list[int], resolution: float) -> list[Verdict]:
-    """The simulated verdicts, with the executed trajectory itself checked kinematically
-    (``verify.verify_execution``): the executable candidates, fastest first, until one passes;
-    one that fails is not executable (the reason says why). The simulation watches the
-    simulated robot; this watches the commanded one, on the real geometry."""
+def execute_seeds(
+    scene: Scene,
+    task: Task,
+    waypoints: np.ndarray,
+    seeds: list[int],
+    grasp_of_seed: np.ndarray,
+    mode: str,
+    pick_waypoint: int,
+    place_waypoint: int,
+    config: PlanConfig,
+    *,
+    check_all: bool = False,
+) -> tuple[list[Verdict], Execution]:
+    """Time, simulate and judge the seeds ``seeds`` of ``waypoints`` (S, T + 1, 8) as ``plan()``
+    does (``config.execution``: grasp speed, dwell, limits, backend), one verdict per listed
+    seed with their timed executions. The executed trajectory itself is checked kinematically
+    on the real geometry (``verify.verify_execution``): the executable candidates, fastest
+    first, until one passes (``check_all``: every one); one that fails is not executable (the
+    reason says why). The simulation watches the simulated robot; this watches the commanded
+    one."""
+    run, check = config.execution, config.verification
+    grasps = [task.grasps[grasp_of_seed[s]] for s in seeds]
+    evaluation = evaluate(
+        scene,
+        waypoints[list(seeds)],
+        mode=mode,
+        pick_waypoint=pick_waypoint,
+        place_waypoint=place_waypoint,
+        grasp_speed=run.grasp_speed,
+        dwell_s=run.dwell_s,
+        limits=TimingLimits.from_robot(scene.robot, run.limit_scale),
+        palm_pick_pose=(
+            np.stack([g.pick_pos for g in grasps]),
+            np.stack([g.pick_rot for g in grasps]),
+        ),
+        backend=run.backend,
+        contacts=task.real.contacts,
+        tolerances=Tolerances(
+            carry_tilt_deg=config.problem.tilt_limit_deg + SIMULATED_TILT_ALLOWANCE_DEG
+        ),
+    )
     verdicts = list(evaluation.verdicts)
     ex = evaluation.executions
     order = sorted(
@@ -316,34 +368,39 @@ def _check_executed(p: Prepared, evaluation, seeds: list[int], resolution: float
         key=lambda i: verdicts[i].execution_time_s,
     )
     for i in order:
-        grasp = p.task.grasps[p.grasp_of_seed[seeds[i]]]
         report = verify_execution(
-            p.task.real,
+            task.real,
             np.asarray(ex.q_ref[i]),
             ex.rate,
             int(ex.close_tick[i]),
             int(ex.release_tick[i]),
             float(ex.pick_support_until[i]),
             float(ex.place_support_from[i]),
-            grasp,
-            resolution,
-            p.config.problem.tilt_limit_deg,
+            grasps[i],
+            check.resolution,
+            config.problem.tilt_limit_deg,
         )
-        if report.ok:
+        if report.ok and not check_all:
             break
-        verdicts[i] = dataclasses.replace(
-            verdicts[i], executable=False, reasons=verdicts[i].reasons + report.problems[:3]
-        )
-    return verdicts
+        if not report.ok:
+            verdicts[i] = dataclasses.replace(
+                verdicts[i], executable=False, reasons=verdicts[i].reasons + report.problems[:3]
+            )
+    return verdicts, ex
 
 
 def _finish(
-    p: Prepared, candidates: Candidates, verify: bool = True, progress: Progress = silent
+    p: Prepared,
+    candidates: Candidates,
+    verify: bool = True,
+    progress: Progress = silent,
+    place_from: float | None = None,
 ) -> Plan:
     """Verify converged seeds and assemble the Plan: the cheapest verified seed; with
     simulation also the quickest ones (by their timed motion) until the execution's
     ``candidates`` pass, all of which are simulated. ``verify=False`` (a two-step whose pick
-    plans all failed verification) checks none: the plan fails."""
+    plans all failed verification) checks none: the plan fails. ``place_from``: two-step, when
+    the place planning began (``Plan.place_planning_time_s``)."""
     fields = candidates.result
     waypoints = candidates.waypoints
     pick_wp, place_wp = candidates.pick_waypoint, candidates.place_waypoint
@@ -396,32 +453,14 @@ def _finish(
     planned = time.perf_counter()
     if run.simulate and passed:
         progress("simulate", f"{len(passed)} verified seeds executed in MuJoCo")
-        grasps = [p.task.grasps[p.grasp_of_seed[s]] for s in passed]
-        evaluation = evaluate(
-            p.scene,
-            waypoints[passed],
-            mode=p.mode,
-            pick_waypoint=pick_wp,
-            place_waypoint=place_wp,
-            grasp_speed=run.grasp_speed,
-            dwell_s=run.dwell_s,
-            limits=limits,
-            palm_pick_pose=(
-                np.stack([g.pick_pos for g in grasps]),
-                np.stack([g.pick_rot for g in grasps]),
-            ),
-            backend=run.backend,
-            contacts=p.task.real.contacts,
-            tolerances=Tolerances(
-                carry_tilt_deg=p.config.problem.tilt_limit_deg + SIMULATED_TILT_ALLOWANCE_DEG
-            ),
-        )
-        checked = _check_executed(p, evaluation, passed, check.resolution)
+        checked, executions = execute_seeds(
+            p.scene, p.task, waypoints, passed, p.grasp_of_seed, p.mode, pick_wp, place_wp,
+            p.config,
+        )  # fmt: skip
         per_seed: list[Verdict | None] = [None] * len(status)
         for s, v in zip(passed, checked, strict=True):
             per_seed[s] = v
         verdicts = tuple(per_seed)
-        executions = evaluation.executions
         best = None if (i := fastest_executable(checked)) is None else passed[i]
     simulation_time = time.perf_counter() - planned
     return Plan(
@@ -446,4 +485,5 @@ def _finish(
         simulated_seeds=tuple(passed) if run.simulate else (),
         executions=executions,
         lowest_cost=lowest_cost,
+        place_planning_time_s=None if place_from is None else planned - place_from,
     )

@@ -39,12 +39,13 @@ import jax
 import numpy as np
 
 from jaxplan import MODES, PlanConfig, plan_many
-from jaxplan.execution import motion_times
+from jaxplan.execution import motion_profile, motion_times
 from jaxplan.results import run_metadata, write_json_atomic
 from jaxplan.scenarios import random_scene, varied_task
 
 PAPER_RATIO = 20.15 / 26.96
 GOAL_RATIO = 0.70
+TASK_TIME_GOAL = 0.85
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -72,6 +73,10 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="random_scene (the benchmark so far) or varied_scene (the harder tasks)",
     )  # fmt: skip
     parser.add_argument(
+        "--grasp-speed", type=float, default=None, metavar="M_PER_S",
+        help="one-step: the palm's speed bound at the pick (default: jaxplan.config.GRASP_SPEED)",
+    )  # fmt: skip
+    parser.add_argument(
         "--check", action="store_true",
         help="re-check every success with the independent checker (tests/independent_check.py)",
     )  # fmt: skip
@@ -79,6 +84,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     for name in ("tasks", "seeds", "task_batch", "candidates"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be at least 1")
+    if args.grasp_speed is not None and not args.grasp_speed > 0:
+        parser.error("--grasp-speed must be positive [m/s]")
     if args.first_task < 0:
         parser.error("--first-task must be >= 0")
     if args.task_ids is not None:
@@ -126,8 +133,12 @@ def independent_problems(result, scene) -> list[str] | None:
 
 
 def task_record(result, robot) -> dict:
-    """What one plan's simulated candidates say."""
+    """What one plan's simulated candidates say, its task time (planning, the simulated
+    selection, execution: ``Plan.task_time_s``) and how the returned plan moves
+    (``execution.motion_profile``: time the base spends below 10 % of its peak speed, stops)."""
     verdicts = {s: result.verdicts[s] for s in result.simulated_seeds}
+    ex = result.best_execution
+    profile = None if ex is None else motion_profile(robot, ex).record()
     executable = {s: v for s, v in verdicts.items() if v.executable}
     low = result.lowest_cost
     low_v = verdicts.get(low) if low is not None else None
@@ -143,7 +154,10 @@ def task_record(result, robot) -> dict:
         "best_seed": result.best,
         "execution_time_unbounded_grasp_s": unbounded_grasp_time(result, robot),
         "planning_time_s": result.planning_time_s,
+        "place_planning_time_s": result.place_planning_time_s,
         "simulation_time_s": result.simulation_time_s,
+        "task_time_s": result.task_time_s,
+        "motion_profile": profile,
         "reasons": sorted({r.split(" ")[0] for v in verdicts.values() for r in v.reasons}),
     }
 
@@ -191,6 +205,14 @@ def summarise(tasks: dict[str, dict], modes: list[str]) -> dict:
             "execution_time_s": _stats([r["execution_time_s"] for r in ok]),
             "planning_time_s": _stats([r["planning_time_s"] for r in rows]),
             "simulation_time_s": _stats([r["simulation_time_s"] for r in rows]),
+            "task_time_s": _stats([r["task_time_s"] for r in ok if r.get("task_time_s")]),
+            "place_planning_time_s": _stats(
+                [r["place_planning_time_s"] for r in rows if r.get("place_planning_time_s")]
+            ),
+            "slow_time_s": _stats(
+                [r["motion_profile"]["slow_time_s"] for r in ok if r.get("motion_profile")]
+            ),
+            "stops": _stats([r["motion_profile"]["stops"] for r in ok if r.get("motion_profile")]),
             "lowest_cost_seed_executable_rate": (
                 sum(bool(r["lowest_cost_executable"]) for r in ok) / len(ok) if ok else None
             ),
@@ -221,9 +243,24 @@ def summarise(tasks: dict[str, dict], modes: list[str]) -> dict:
             if both and None not in unbounded
             else None
         )
+        timed = [
+            t for t in both if t["one-step"].get("task_time_s") and t["two-step"].get("task_time_s")
+        ]
+        task_ratios = [t["one-step"]["task_time_s"] / t["two-step"]["task_time_s"] for t in timed]
+        task_one = [t["one-step"]["task_time_s"] for t in timed]
+        task_two = [t["two-step"]["task_time_s"] for t in timed]
         out["one_step_over_two_step"] = {
             "tasks_both_executable": len(both),
             "per_task_ratio": _stats(ratios),
+            "per_task_ratio_std": statistics.stdev(ratios) if len(ratios) > 1 else None,
+            "task_time_ratio_of_means": (
+                statistics.fmean(task_one) / statistics.fmean(task_two) if timed else None
+            ),
+            "per_task_task_time_ratio": _stats(task_ratios),
+            "per_task_task_time_ratio_std": (
+                statistics.stdev(task_ratios) if len(task_ratios) > 1 else None
+            ),
+            "task_time_goal": TASK_TIME_GOAL,
             "ratio_of_means": ratio_of_means,
             "one_step_faster_tasks": sum(r < 1.0 for r in ratios),
             "ratio_of_means_unbounded_grasp": bound,
@@ -241,6 +278,8 @@ def main(argv=None) -> None:
     config = PlanConfig().replace(
         simulate=True, simulate_candidates=args.candidates, backend=args.backend
     )
+    if args.grasp_speed is not None:
+        config = config.replace(grasp_speed=args.grasp_speed)
     tasks: dict[str, dict] = {}
     if args.resume and args.out.is_file():
         tasks = json.loads(args.out.read_text()).get("tasks", {})
@@ -264,6 +303,7 @@ def main(argv=None) -> None:
                 "device": jax.default_backend(),
                 "generator": args.generator,
                 "independent_check": args.check,
+                "grasp_speed": config.execution.grasp_speed,
             },
             "notes": [
                 "Per task and mode: the fastest executable candidate's simulated execution time "
@@ -279,7 +319,16 @@ def main(argv=None) -> None:
                 "cheapest verified pick plan of another grasp, at most 3 grasps "
                 "(jaxplan.pipeline).",
                 "planning_time_s is the batch's wall time to verified plans (the tasks of one "
-                "compiled call share it); simulation_time_s is per task.",
+                "compiled call share it; --task-batch 1 gives each task its own); "
+                "simulation_time_s is per task.",
+                "task_time_s = planning_time_s + simulation_time_s + execution_time_s, each "
+                "measured in this run (Plan.task_time_s); two-step's place_planning_time_s is the "
+                "part of its planning after the pick plan was chosen (the second planning call, "
+                "made standing at the pick).",
+                "motion_profile: the returned plan's commanded motion (execution.motion_profile): "
+                "slow_time_s, the time its base moves below 10 % of its peak speed; stops, rests "
+                "of the whole robot of at least 0.1 s between start and place; the curves at "
+                "10 Hz.",
             ],
             "summary": summarise(kept, args.modes),
             "tasks": kept,
