@@ -201,6 +201,9 @@ def _sweep(args: argparse.Namespace) -> int:
     from .experiments import results_dir, run_sweep, stderr_progress
 
     _start(args, ("tasks", "seeds"), results_dir(args.out or f"sweep_{args.axis}"))
+    if args.first_task < 0:
+        raise ConfigurationError(f"--first-task must be >= 0; got {args.first_task}")
+    tasks = list(range(args.first_task, args.first_task + args.tasks))
     if args.axis == "grasp-speed":
         from .grasp_speed import run_grasp_speed_study
 
@@ -208,7 +211,7 @@ def _sweep(args: argparse.Namespace) -> int:
         summary = run_grasp_speed_study(
             args.out or f"sweep_{args.axis}",
             args.values,
-            args.tasks,
+            tasks,
             generator=args.generator,
             num_seeds=args.seeds,
             candidates=args.candidates,
@@ -225,7 +228,7 @@ def _sweep(args: argparse.Namespace) -> int:
         args.out or f"sweep_{args.axis}",
         args.axis,
         args.values,
-        args.tasks,
+        tasks,
         PlanConfig().replace(backend=args.backend),
         mode=args.mode,
         num_seeds=args.seeds,
@@ -426,6 +429,9 @@ def build_parser() -> argparse.ArgumentParser:
         "waypoints: T >= 2; interp: >= 0; grasp-speed: palm speeds at the pick in m/s)",
     )
     sweep.add_argument("--tasks", type=int, default=8, help="randomised tasks")
+    sweep.add_argument(
+        "--first-task", type=int, default=0, help="seed of the first task (tasks N..N+tasks-1)"
+    )
     sweep.add_argument(
         "--generator",
         default="random",

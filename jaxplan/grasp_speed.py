@@ -207,7 +207,7 @@ def summary_rows(speeds: Sequence[float], results: Sequence[dict]) -> list[dict[
         cands = [c for r in results for c in r["speeds"].get(repr(speed), [])]
         times = [t for r in results if (t := best_time(r, speed)) is not None]
         row: dict[str, Any] = {
-            "grasp_speed": speed,
+            "grasp_speed": speed if math.isfinite(speed) else "inf",
             "candidates": len(cands),
             "executable": sum(c["executable"] for c in cands),
             "executable_share": _share(cands, "executable"),
@@ -233,19 +233,27 @@ def summary_rows(speeds: Sequence[float], results: Sequence[dict]) -> list[dict[
     return rows
 
 
-def recommended_speed(rows: Sequence[dict[str, Any]], within: float = WITHIN) -> float | None:
+def recommended_speed(rows: Sequence[dict[str, Any]], within: float = WITHIN) -> Any:
     """The fastest speed up to which every speed's executable share is at least the slowest
-    speed's less ``within`` (rows ascending by speed; None without candidates)."""
+    speed's less ``within`` (rows ascending by speed), or, where slower speeds gave that one's
+    very outcome (the same executable share and paired execution time: the bound no longer
+    binds, the other limits keep the palm slower), the slowest of them; None without
+    candidates."""
     rows = [r for r in rows if r.get("candidates")]
     if not rows:
         return None
     floor = rows[0]["executable_share"] - within - 1e-12
-    best = rows[0]["grasp_speed"]
-    for r in rows[1:]:
+    best = 0
+    for k, r in enumerate(rows[1:], start=1):
         if r["executable_share"] < floor:
             break
-        best = r["grasp_speed"]
-    return best
+        best = k
+
+    def outcome(r):
+        return (r["executable_share"], r.get("paired_execution_time_s_mean"))
+
+    same = [r for r in rows[: best + 1] if outcome(r) == outcome(rows[best])]
+    return same[0]["grasp_speed"]
 
 
 def run_grasp_speed_study(
@@ -292,7 +300,7 @@ def run_grasp_speed_study(
             scene = _task_scene(generator, seed)
             return study_task(scene, speeds, num_seeds, key, candidates, base_config)
 
-        label = f"grasp-speed {generator} task={seed}"
+        label = f"grasp-speed {generator} task {seed}"
         trials.append(Trial(trial_key(settings, label), label, settings, run))
     spec = {
         "experiment": "grasp-speed",
@@ -358,7 +366,7 @@ def plot_grasp_speed(summary: Any, png: str | os.PathLike):
         raise ConfigurationError("plot_grasp_speed needs a grasp-speed study summary")
     plt = pyplot()
     rows = [r for r in data["rows"] if r.get("candidates")]
-    finite = [r for r in rows if math.isfinite(r["grasp_speed"])]
+    finite = [r for r in rows if isinstance(r["grasp_speed"], int | float)]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.0))
     x = np.array([r["grasp_speed"] for r in finite], dtype=float)
 
@@ -385,7 +393,7 @@ def plot_grasp_speed(summary: Any, png: str | os.PathLike):
         ax.set_xscale("log")
         ax.set_xlabel("palm speed bound at the pick [m/s]")
         ax.grid(True, alpha=0.3)
-        if best is not None and math.isfinite(best):
+        if isinstance(best, int | float):
             ax.axvline(best, color="tab:green", alpha=0.5, label=None)
     fig.suptitle(
         f"grasp on the move: {len(data.get('tasks', []))} {data.get('generator')} tasks, "

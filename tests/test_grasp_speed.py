@@ -58,6 +58,11 @@ def test_the_recommended_speed_is_the_fastest_within_a_point_of_the_slowest():
     # a speed past one that drops out is not taken, though it is within again
     assert grasp_speed.recommended_speed(rows({0.005: 0.9, 0.01: 0.8, 0.02: 0.9})) == 0.005
     assert grasp_speed.recommended_speed([]) is None
+    # faster bounds that no longer bind (the same outcome): the slowest of them
+    same = rows({0.005: 0.9, 0.05: 0.895, 0.1: 0.895, "inf": 0.895})
+    for r in same:
+        r["paired_execution_time_s_mean"] = 20.0 if r["grasp_speed"] == 0.005 else 19.0
+    assert grasp_speed.recommended_speed(same) == 0.05
 
 
 def test_one_task_of_the_study_agrees_with_plan_at_its_slowest_speed(scene, tmp_path):
