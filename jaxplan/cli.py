@@ -203,7 +203,7 @@ def _sweep(args: argparse.Namespace) -> int:
     _start(args, ("tasks", "seeds"), results_dir(args.out or f"sweep_{args.axis}"))
     if args.first_task < 0:
         raise ConfigurationError(f"--first-task must be >= 0; got {args.first_task}")
-    tasks = list(range(args.first_task, args.first_task + args.tasks))
+    tasks = args.task_ids or list(range(args.first_task, args.first_task + args.tasks))
     if args.axis == "grasp-speed":
         from .grasp_speed import run_grasp_speed_study
 
@@ -432,6 +432,10 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument(
         "--first-task", type=int, default=0, help="seed of the first task (tasks N..N+tasks-1)"
     )
+    sweep.add_argument(
+        "--task-ids", type=int, nargs="+", default=None, metavar="SEED",
+        help="these task seeds instead of --first-task and --tasks",
+    )  # fmt: skip
     sweep.add_argument(
         "--generator",
         default="random",

@@ -18,11 +18,16 @@ from .solver import SolverConfig
 
 # --------------------------------------------------------------------------- execution defaults
 
-GRASP_SPEED = 0.005
-"""Default one-step bound on the palm speed at the pick [m/s]. The gripper needs up to
-``CLOSE_TIME_S`` to close and grip, and the timing bounds the speed at the pick waypoint only,
-so the palm keeps accelerating while the pads close: on the default scene 0.005 m/s holds the
-object and an unbounded grasp pushes it (``tests/test_rollout.py::test_grasp_too_fast_to_hold_fails_and_is_not_selected``)."""
+GRASP_SPEED = 0.01
+"""Default one-step bound on the palm speed at the pick [m/s], chosen by the grasp-speed study
+(``jaxplan sweep grasp-speed``, ``jaxplan.grasp_speed``; ``results/sweep_grasp_speed_*``): the
+fastest speed whose share of executable candidates stays within one point of the slowest
+speed's (0.005 m/s) on the 22 random and varied tasks studied on the GPU; from 0.02 m/s on a
+candidate or two of every sample lost its grasp (the object slid in the pads as the palm lifted
+on). The gripper needs up to ``CLOSE_TIME_S`` to close and grip, and the timing bounds the speed
+at the pick waypoint only, so the palm keeps accelerating while the pads close: on a hand-made
+path an unbounded grasp pushes the object
+(``tests/test_rollout.py::test_grasp_too_fast_to_hold_fails_and_is_not_selected``)."""
 CLOSE_TIME_S = 0.5
 """Time the gripper needs to close on an object from open and build up its grip [s] (the
 two-step dwell at the pick): on the default scene's pick both pads touch the object and the

@@ -327,6 +327,13 @@ def run_grasp_speed_study(
             "trials_total": len(trials),
             "rows": rows,
             "recommended": recommended_speed(rows),
+            "trial_devices": sorted(
+                {
+                    str(records[t.key].get("meta", {}).get("device"))
+                    for t in trials
+                    if t.key in records
+                }
+            ),
             "files": {
                 "summary_json": "summary.json",
                 "summary_csv": "summary.csv",
