@@ -162,6 +162,13 @@ def _plan(args: argparse.Namespace) -> int:
             f"{len(result.simulated_seeds)} simulated; lowest-cost seed {result.lowest_cost})"
         )
     print(f"  planning time {result.planning_time_s:.2f} s -> {path}")
+    if result.task_time_s is not None:
+        place = result.place_planning_time_s
+        print(
+            f"  task time {result.task_time_s:.2f} s: planning, simulated selection "
+            f"{result.simulation_time_s:.2f} s and execution"
+            + ("" if place is None else f" (the place planned at the pick: {place:.2f} s)")
+        )
     return 0 if result.best is not None else 1
 
 

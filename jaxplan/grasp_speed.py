@@ -387,7 +387,8 @@ def plot_grasp_speed(summary: Any, png: str | os.PathLike):
         count = sum(r["by_direction"][name]["candidates"] for r in finite)
         if count:
             axes[0].plot(x, share, marker=marker, linestyle=":", label=f"{name} ({count})")
-    axes[0].set_ylim(-0.05, 1.05)
+    shares = [v for line in axes[0].get_lines() for v in line.get_ydata() if np.isfinite(v)]
+    axes[0].set_ylim(max(0.0, min(shares, default=0.0) - 0.05), 1.01)
     axes[0].set_ylabel("share of candidates")
     axes[0].legend(fontsize=7)
     axes[1].plot(x, values(lambda r: r["paired_execution_time_s_mean"]), "o-")
@@ -402,10 +403,11 @@ def plot_grasp_speed(summary: Any, png: str | os.PathLike):
         ax.grid(True, alpha=0.3)
         if isinstance(best, int | float):
             ax.axvline(best, color="tab:green", alpha=0.5, label=None)
+    devices = ", ".join(data.get("trial_devices", [])) or "?"
     fig.suptitle(
         f"grasp on the move: {len(data.get('tasks', []))} {data.get('generator')} tasks, "
         f"{sum(r['candidates'] for r in rows[:1])} candidates per speed; recommended "
-        f"{best} m/s",
+        f"{best} m/s (trials on {devices})",
         fontsize=10,
     )
     figure_footer(fig, data.get("meta", {}))

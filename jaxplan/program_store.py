@@ -48,6 +48,13 @@ _LOADED: dict[str, tuple[Any, Any]] = {}
 """Key -> (compiled executable, result pytree structure), this process."""
 
 
+def forget() -> None:
+    """Drop the programs this process compiled or loaded (its memory tier): their next call
+    loads them from disk again. For a long process that plans many problem structures one
+    after the other (the test suite releases every file's programs this way)."""
+    _LOADED.clear()
+
+
 def folder() -> Path | None:
     """Where programs are stored: ``programs`` in the compilation cache's folder (the one
     configured in JAX itself, if any, as ``compile_cache.enable`` keeps it), or None while the

@@ -1,6 +1,9 @@
 """Shared fixtures. Precision checks run in float64."""
 
 import atexit
+import ctypes
+import ctypes.util
+import gc
 import os
 import shutil
 import tempfile
@@ -22,6 +25,29 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import jaxplan  # noqa: E402
+from jaxplan import program_store  # noqa: E402
+
+
+def _return_freed_memory() -> None:
+    """Give the heap's free pages back to the system (glibc's ``malloc_trim``; elsewhere a
+    no-op)."""
+    name = ctypes.util.find_library("c")
+    libc = ctypes.CDLL(name) if name else None
+    if libc is not None and hasattr(libc, "malloc_trim"):
+        libc.malloc_trim(0)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def release_compiled_programs():
+    """After each test file, drop the programs it compiled (jit's caches, the program store's
+    loaded programs) and return the memory: a later file that needs one loads it from this
+    session's persistent compilation cache (about a second) instead of every file's programs
+    staying resident, so the suite's memory peak is about one file's, not their sum."""
+    yield
+    jax.clear_caches()
+    program_store.forget()
+    gc.collect()
+    _return_freed_memory()
 
 
 @pytest.fixture(scope="session")
