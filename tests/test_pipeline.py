@@ -17,6 +17,7 @@ import jaxplan
 from jaxplan import pipeline, plan_file, planner, program_store
 from jaxplan.choices import MODES
 from jaxplan.config import PlanConfig
+from jaxplan.execution import motion_profile
 from jaxplan.pipeline import plan, plan_many
 from jaxplan.scenarios import random_scene
 from jaxplan.solver import Status
@@ -35,6 +36,21 @@ def solver_programs() -> tuple[int, int]:
 @pytest.fixture(scope="module")
 def plans(scene):
     return {mode: plan(scene, mode=mode, num_seeds=SEEDS, key=0) for mode in MODES}
+
+
+def test_task_time_counts_every_phase_and_two_step_stands_at_the_pick(plans, scene):
+    """The task time adds the measured planning, simulated selection and execution; two-step's
+    place call is the part of its planning after the pick plan was chosen; its execution stops
+    once (at the pick, while the gripper closes), one-step's passes the pick moving."""
+    one, two = plans["one-step"], plans["two-step"]
+    assert one.place_planning_time_s is None
+    assert 0.0 < two.place_planning_time_s < two.planning_time_s
+    for planned in (one, two):
+        assert planned.task_time_s == pytest.approx(
+            planned.planning_time_s + planned.simulation_time_s + planned.execution_time_s
+        )
+    assert motion_profile(scene.robot, two.best_execution).stops == 1
+    assert motion_profile(scene.robot, one.best_execution).stops == 0
 
 
 @pytest.mark.parametrize("mode", MODES)
