@@ -99,7 +99,8 @@ class Plan:
     place_planning_time_s: float | None = None
     """Two-step: the part of ``planning_time_s`` after the pick plan was chosen: the place
     plan's solve and verification, what a robot that plans the place where its pick stopped
-    spends in that second planning call, standing at the pick [s]; None for one-step."""
+    spends in that second planning call, standing at the pick [s] (of the round of seeds that
+    planned it, ``SeedingConfig.rounds``); None for one-step."""
 
     @property
     def success(self) -> bool:
