@@ -23,8 +23,8 @@ GRASP_SPEED = 0.01
 (``jaxplan sweep grasp-speed``, ``jaxplan.grasp_speed``; ``results/sweep_grasp_speed_*``): the
 fastest speed whose share of executable candidates stays within one point of the slowest
 speed's (0.005 m/s) on the 22 random and varied tasks studied on the GPU; from 0.02 m/s on a
-candidate or two of every sample lost its grasp (the object slid in the pads as the palm lifted
-on). The gripper needs up to ``CLOSE_TIME_S`` to close and grip, and the timing bounds the speed
+candidate of each set failed (the palm lifting while the pads closed, the object was set down
+2.3 cm from the place target). The gripper needs up to ``CLOSE_TIME_S`` to close and grip, and the timing bounds the speed
 at the pick waypoint only, so the palm keeps accelerating while the pads close: on a hand-made
 path an unbounded grasp pushes the object
 (``tests/test_rollout.py::test_grasp_too_fast_to_hold_fails_and_is_not_selected``)."""

@@ -347,7 +347,7 @@ def run_grasp_speed_study(
         csv_meta = {**meta, "experiment": "grasp-speed study", "generator": generator}
         write_csv_atomic(directory / "summary.csv", jsonable(rows), SUMMARY_COLUMNS, csv_meta)
         lines = [
-            {"task_seed": t.settings["task_seed"], "grasp_speed": float(v), **c,
+            {"task_seed": t.settings["task_seed"], "grasp_speed": v, **c,
              "reasons": "; ".join(c["reasons"])}
             for t in trials if t.key in records
             for v, cands in records[t.key]["result"]["speeds"].items()
