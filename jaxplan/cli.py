@@ -215,6 +215,11 @@ def _sweep(args: argparse.Namespace) -> int:
         from .grasp_speed import run_grasp_speed_study
 
         _at_least_one(args, "candidates")
+        if args.mode != "one-step":
+            raise ConfigurationError(
+                "the grasp-speed study is of one-step plans (a two-step plan stops at the pick); "
+                f"got --mode {args.mode}"
+            )
         summary = run_grasp_speed_study(
             args.out or f"sweep_{args.axis}",
             args.values,

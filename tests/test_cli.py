@@ -125,3 +125,18 @@ def test_interrupted_plan_says_what_it_kept(tmp_path):
     assert "interrupted; nothing was written (an earlier plan.json is unchanged)" in err
     assert (out / "plan.json").read_text() == '{"earlier": true}'
     assert sorted(p.name for p in out.iterdir()) == ["plan.json"]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["fast"], "grasp speeds are palm speeds in m/s"),
+        (["0.01", "--mode", "two-step"], "the grasp-speed study is of one-step plans"),
+        (["0.01", "--candidates", "0"], "--candidates must be at least 1"),
+    ],
+)
+def test_a_bad_grasp_speed_study_is_refused_before_planning(tmp_path, args, message):
+    result = _jaxplan("sweep", "grasp-speed", *args, "--out", str(tmp_path / "study"))
+    assert result.returncode == 2, result.stderr
+    assert message in result.stderr and "Traceback" not in result.stderr
+    assert not (tmp_path / "study" / "trials").exists()
