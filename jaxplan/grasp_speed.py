@@ -141,9 +141,8 @@ def study_task(
     every speed. Returns the trial's record: planning time, the candidate seeds, and per speed
     each candidate's verdict, execution time and palm motion while the pads close."""
     from .execution import palm_motion_at_grasp
-    from .pipeline import SIMULATED_TILT_ALLOWANCE_DEG, execute_seeds, plan
+    from .pipeline import execute_seeds, plan, simulated_tolerances
     from .planner import fixed_shapes
-    from .rollout import Tolerances
     from .task import resolve_task
 
     config = config.replace(grasp_speed=min(speeds), simulate=True, simulate_candidates=candidates)
@@ -160,9 +159,7 @@ def study_task(
         record["wall_time_s"] = time.perf_counter() - start
         return record
     task = fixed_shapes(resolve_task(scene), config)
-    tolerances = Tolerances(
-        carry_tilt_deg=config.problem.tilt_limit_deg + SIMULATED_TILT_ALLOWANCE_DEG
-    )
+    tolerances = simulated_tolerances(config)
     for speed in speeds:
         verdicts, ex = execute_seeds(
             scene, task, result.waypoints, seeds, result.grasp, "one-step",

@@ -321,6 +321,13 @@ def choose_pick_plan(
     return int(order[0]), False
 
 
+def simulated_tolerances(config: PlanConfig) -> Tolerances:
+    """What a simulated execution must keep to be executable under ``config``: the defaults of
+    ``rollout.Tolerances``, the carried object's tilt allowed ``SIMULATED_TILT_ALLOWANCE_DEG``
+    more than the problem's bound."""
+    return Tolerances(carry_tilt_deg=config.problem.tilt_limit_deg + SIMULATED_TILT_ALLOWANCE_DEG)
+
+
 def execute_seeds(
     scene: Scene,
     task: Task,
@@ -358,9 +365,7 @@ def execute_seeds(
         ),
         backend=run.backend,
         contacts=task.real.contacts,
-        tolerances=Tolerances(
-            carry_tilt_deg=config.problem.tilt_limit_deg + SIMULATED_TILT_ALLOWANCE_DEG
-        ),
+        tolerances=simulated_tolerances(config),
     )
     verdicts = list(evaluation.verdicts)
     ex = evaluation.executions
