@@ -462,11 +462,13 @@ SWEEP_COLUMNS = (
     "planning_time_s_p95",
     "execution_time_s_median",
     "execution_trials",
+    "task_time_s_median",
     "path_length_median",
     "converged_fraction_mean",
 )
 """Columns of a sweep's ``summary.csv`` (one row per value). ``execution_time_s_median`` is the
-best execution time: the median over tasks of each plan's (best seed's) execution time."""
+best execution time: the median over tasks of each plan's (best seed's) execution time;
+``task_time_s_median`` the median of its task time (planning, simulated selection, execution)."""
 TRIAL_COLUMNS = (
     "key",
     "value",
@@ -495,6 +497,7 @@ def _sweep_row(value: Any, results: list[dict]) -> dict[str, Any]:
         "planning_time_s_p95": _p95(r["planning_time_s"] for r in results),
         "execution_time_s_median": _median(r["execution_time_s"] for r in ok),
         "execution_trials": len(_finite(r["execution_time_s"] for r in ok)),
+        "task_time_s_median": _median(r.get("task_time_s") for r in ok),
         "path_length_median": _median(r["path_length"] for r in ok),
         "converged_fraction_mean": _mean(
             r["converged_seeds"] / r["num_seeds"] for r in results if r["num_seeds"]
