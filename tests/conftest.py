@@ -41,8 +41,9 @@ def _return_freed_memory() -> None:
 def release_compiled_programs():
     """After each test file, drop the programs it compiled (jit's caches, the program store's
     loaded programs) and return the memory: a later file that needs one loads it from this
-    session's persistent compilation cache (about a second) instead of every file's programs
-    staying resident, so the suite's memory peak is about one file's, not their sum."""
+    session's persistent compilation cache (a load, not a compilation) instead of every file's
+    programs staying resident, so the suite's memory peak is about one file's, not their sum
+    (470 passed with 3.2 GB at most, 5.8 GB before; README)."""
     yield
     jax.clear_caches()
     program_store.forget()
