@@ -5,12 +5,19 @@ cache on, a later process loads the compiled program from disk instead. The fold
 ``$JAXPLAN_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxplan/jax``, else ``~/.cache/jaxplan/jax``;
 ``JAXPLAN_NO_CACHE=1`` (the command line's ``--no-cache``) turns it off. A cache folder that the
 user configured in JAX itself (``jax_compilation_cache_dir``) is left as it is.
+
+The folder jaxplan configures holds at most ``MAX_BYTES`` of JAX's entries (the least recently
+used go first). The bound also makes JAX take a file lock around each read and write of the
+folder, so processes that share it (Ray workers, the test suite's parallel workers, a user's
+shell beside a batch run) never read an entry another one is half-way through writing.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+
+MAX_BYTES = 4 << 30
 
 
 def cache_dir() -> Path | None:
@@ -40,4 +47,5 @@ def enable() -> Path | None:
         return None
     jax.config.update("jax_compilation_cache_dir", str(directory))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+    jax.config.update("jax_compilation_cache_max_size", MAX_BYTES)
     return directory

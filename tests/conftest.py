@@ -10,14 +10,19 @@ import tempfile
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # the persistent compilation cache (plan() turns it on) in a folder of this session's own:
-# every session compiles from scratch and the user's cache is left alone, while the processes
-# the tests start (the Ray workers, command-line runs) load what this process compiled, as the
-# processes of a user's cluster share a cache
+# every session compiles from scratch and the user's cache is left alone, while the
+# processes the tests start (the Ray workers, command-line runs) load what this process compiled,
+# as the processes of a user's cluster share a cache. Under pytest-xdist the controller makes
+# the folder and its workers (started with its environment) share it.
 os.environ.pop("JAXPLAN_NO_CACHE", None)
-os.environ["JAXPLAN_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxplan-test-cache-")
-atexit.register(shutil.rmtree, os.environ["JAXPLAN_CACHE_DIR"], ignore_errors=True)
+if "PYTEST_XDIST_WORKER" in os.environ and os.environ.get("JAXPLAN_TEST_SESSION_CACHE"):
+    os.environ["JAXPLAN_CACHE_DIR"] = os.environ["JAXPLAN_TEST_SESSION_CACHE"]
+else:
+    os.environ["JAXPLAN_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxplan-test-cache-")
+    os.environ["JAXPLAN_TEST_SESSION_CACHE"] = os.environ["JAXPLAN_CACHE_DIR"]
+    atexit.register(shutil.rmtree, os.environ["JAXPLAN_CACHE_DIR"], ignore_errors=True)
 
-import jax  # noqa: E402
+import jax
 
 jax.config.update("jax_enable_x64", True)
 
@@ -26,6 +31,50 @@ import pytest  # noqa: E402
 
 import jaxplan  # noqa: E402
 from jaxplan import program_store  # noqa: E402
+
+# The suite runs on pytest-xdist workers (pyproject's addopts: ``-n auto --dist loadgroup``),
+# each test file whole on one worker (its module fixtures are built once). The files are handed
+# out slowest first, so that the workers finish together; the files whose compiled programs
+# peak highest in memory share one group (one worker, one after the other), so that their peaks
+# never add up. Measured with ``--durations=0`` (README: the suite's time and memory).
+SLOWEST_FILES_FIRST = (
+    "test_pipeline.py",
+    "test_solver.py",
+    "test_timing.py",
+    "test_batch.py",
+    "test_rollout.py",
+    "test_collision.py",
+    "test_sharding.py",
+    "test_grasp_speed.py",
+    "test_kinematics.py",
+    "test_cli.py",
+    "test_program_store.py",
+    "test_viewer.py",
+    "test_render.py",
+)
+PEAK_MEMORY_FILES = frozenset({"test_pipeline.py", "test_solver.py", "test_timing.py"})
+WORKERS_AT_MOST = 4
+WORKER_MEMORY_BYTES = 3 << 30
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(SLOWEST_FILES_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files stay whole
+    for item in items:
+        name = item.path.name
+        group = "peak-memory" if name in PEAK_MEMORY_FILES else name
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto``: a worker per core, at most ``WORKERS_AT_MOST`` (the slowest group takes
+    about a third of the suite's time, so more do not help) and as many as the memory holds;
+    ``PYTEST_XDIST_AUTO_NUM_WORKERS`` or ``-n N`` choose another count, ``-n 0`` none."""
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return None  # the user's count, as pytest-xdist reads it
+    memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    cores = len(os.sched_getaffinity(0))
+    return max(1, min(cores, WORKERS_AT_MOST, memory // WORKER_MEMORY_BYTES))
 
 
 def _return_freed_memory() -> None:
