@@ -33,20 +33,24 @@ import jaxplan  # noqa: E402
 from jaxplan import program_store  # noqa: E402
 
 # The suite runs on pytest-xdist workers (pyproject's addopts: ``-n auto --dist loadgroup``),
-# each test file whole on one worker (its module fixtures are built once). The files are handed
-# out slowest first, so that the workers finish together; the files whose compiled programs
-# peak highest in memory share one group (one worker, one after the other), so that their peaks
-# never add up. Measured with ``--durations=0`` (README: the suite's time and memory).
-SLOWEST_FILES_FIRST = (
-    "test_pipeline.py",
-    "test_solver.py",
-    "test_timing.py",
-    "test_batch.py",
-    "test_rollout.py",
-    "test_collision.py",
-    "test_sharding.py",
-    "test_grasp_speed.py",
+# each test file whole on one worker (its module fixtures are built once). The files whose
+# compiled programs peak highest in memory share one group (``PEAK_MEMORY_FILES``: one worker,
+# one after the other), so that their peaks never add up. The files are handed out in the order
+# of ``SCHEDULE``, the others after them: pytest-xdist gives each worker two files at the start
+# (the second waits behind the first), so the long group goes first with a short file behind
+# it, the other worker takes the files that plan nothing while the first compiles the planner's
+# programs (the later planning files then load them from the session's cache instead of
+# compiling them again at the same time), and the long files are out before the short ones
+# fill the end. Timings per file: ``--durations=0`` (README: the suite's time and memory).
+SCHEDULE = (
+    "test_pipeline.py",  # the peak-memory group: worker 1
+    "test_rollout.py",  # worker 2
+    "test_config.py",  # queued on worker 1 behind the group
+    "test_collision.py",  # queued on worker 2
     "test_kinematics.py",
+    "test_sharding.py",
+    "test_batch.py",
+    "test_grasp_speed.py",
     "test_cli.py",
     "test_program_store.py",
     "test_viewer.py",
@@ -54,27 +58,41 @@ SLOWEST_FILES_FIRST = (
 )
 PEAK_MEMORY_FILES = frozenset({"test_pipeline.py", "test_solver.py", "test_timing.py"})
 WORKERS_AT_MOST = 4
-WORKER_MEMORY_BYTES = 3 << 30
+WORKER_MEMORY_BYTES = 4 << 30
 
 
 def pytest_collection_modifyitems(config, items):
-    rank = {name: i for i, name in enumerate(SLOWEST_FILES_FIRST)}
+    rank = {name: i for i, name in enumerate(SCHEDULE)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files stay whole
     for item in items:
         name = item.path.name
         group = "peak-memory" if name in PEAK_MEMORY_FILES else name
-        item.add_marker(pytest.mark.xdist_group(group))
+        item.add_marker(pytest.mark.xdist_group(name=group))
+
+
+def _available_memory() -> int:
+    """Bytes of memory available to new processes (Linux's MemAvailable; elsewhere the
+    physical memory)."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
 def pytest_xdist_auto_num_workers(config):
     """``-n auto``: a worker per core, at most ``WORKERS_AT_MOST`` (the slowest group takes
-    about a third of the suite's time, so more do not help) and as many as the memory holds;
-    ``PYTEST_XDIST_AUTO_NUM_WORKERS`` or ``-n N`` choose another count, ``-n 0`` none."""
+    about a third of the suite's time, so more do not help) and one per
+    ``WORKER_MEMORY_BYTES`` of available memory (a worker peaks at about 2.5 GB, the Ray test's
+    processes add about 2 GB): on a machine with less than 8 GB free the suite runs in one
+    worker. ``PYTEST_XDIST_AUTO_NUM_WORKERS`` or ``-n N`` choose another count, ``-n 0`` none."""
     if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
         return None  # the user's count, as pytest-xdist reads it
-    memory = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    cores = len(os.sched_getaffinity(0))
-    return max(1, min(cores, WORKERS_AT_MOST, memory // WORKER_MEMORY_BYTES))
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(cores or 1, WORKERS_AT_MOST, _available_memory() // WORKER_MEMORY_BYTES))
 
 
 def _return_freed_memory() -> None:
