@@ -1,0 +1,132 @@
+"""The test suite's wall time and memory: runs ``python3 -m pytest`` (the README's test command's
+pytest) and samples the resident memory of it and every process it starts (pytest-xdist's
+workers, the Ray test's cluster, the command-line runs) every ``--interval`` seconds.
+
+Records the wall time, pytest's exit status and summary line, the peak of the summed resident
+memory with the processes that made it up at that moment, and the largest single process (what
+``/usr/bin/time -v`` reports as its maximum resident set size). Linux only (``/proc``). Run from
+the repository root, nothing else running::
+
+    python3 scripts/bench_suite.py                       # the suite as configured (-n auto)
+    python3 scripts/bench_suite.py --out results/bench_suite_serial.json -- -n 0
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from jaxplan.results import run_metadata, write_json_atomic
+
+
+def parse_args() -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=Path("results/bench_suite.json"))
+    parser.add_argument("--interval", type=float, default=0.5, help="sampling period [s]")
+    parser.add_argument("pytest_args", nargs="*", help="passed to pytest (after --)")
+    return parser.parse_args()
+
+
+def process_table() -> dict[int, tuple[int, int, str]]:
+    """pid -> (parent pid, resident bytes, command line) of every process we may read."""
+    page = os.sysconf("SC_PAGE_SIZE")
+    table = {}
+    for name in os.listdir("/proc"):
+        if not name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{name}/stat") as f:
+                parent = int(f.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{name}/statm") as f:
+                resident = int(f.read().split()[1]) * page
+            with open(f"/proc/{name}/cmdline", "rb") as f:
+                command = f.read().replace(b"\0", b" ").decode(errors="replace").strip()
+        except (OSError, ValueError, IndexError):
+            continue
+        table[int(name)] = (parent, resident, command)
+    return table
+
+
+def without_paths(command: str) -> str:
+    """A command line with each absolute path cut to its last part (no machine's folders in
+    the record)."""
+    return " ".join(Path(word).name if word.startswith("/") else word for word in command.split())
+
+
+def descendants(root: int, table: dict) -> set[int]:
+    children: dict[int, list[int]] = {}
+    for pid, (parent, _, _) in table.items():
+        children.setdefault(parent, []).append(pid)
+    found, todo = set(), [root]
+    while todo:
+        pid = todo.pop()
+        if pid in found:
+            continue
+        found.add(pid)
+        todo.extend(children.get(pid, []))
+    return found
+
+
+def main() -> None:
+    args = parse_args()
+    if not Path("/proc/self/statm").exists():
+        raise SystemExit("bench_suite.py samples /proc: it runs on Linux only")
+    if args.interval <= 0:
+        raise SystemExit(f"--interval must be positive; got {args.interval}")
+    command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args.pytest_args]
+    log = tempfile.TemporaryFile(mode="w+")
+    start = time.perf_counter()
+    proc = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, text=True)
+    peak_total, peak_at, peak_processes, peak_single, samples = 0, 0.0, [], 0, 0
+    while proc.poll() is None:
+        table = process_table()
+        tree = [pid for pid in descendants(proc.pid, table) if pid in table]
+        total = sum(table[pid][1] for pid in tree)
+        samples += 1
+        peak_single = max([peak_single] + [table[pid][1] for pid in tree])
+        if total > peak_total:
+            peak_total, peak_at = total, time.perf_counter() - start
+            peak_processes = sorted(
+                ({"resident_mb": round(table[pid][1] / 2**20), "command": without_paths(table[pid][2])[:120]}
+                 for pid in tree),
+                key=lambda p: -p["resident_mb"],
+            )  # fmt: skip
+        time.sleep(args.interval)
+    wall = time.perf_counter() - start
+    log.seek(0)
+    text = log.read()
+    sys.stdout.write(text[-20000:])
+    lines = text.strip().splitlines()
+    summary = next((line for line in reversed(lines) if " in " in line and "passed" in line), "")
+    record = {
+        "meta": run_metadata(),
+        "settings": {
+            "command": " ".join(["python3", "-m", "pytest", *command[3:]]),
+            "interval_s": args.interval,
+        },
+        "results": {
+            "wall_time_s": wall,
+            "exit_status": proc.returncode,
+            "pytest_summary": summary,
+            "peak_total_resident_mb": round(peak_total / 2**20),
+            "peak_at_s": peak_at,
+            "peak_processes": peak_processes[:12],
+            "largest_process_mb": round(peak_single / 2**20),
+            "samples": samples,
+        },
+    }
+    write_json_atomic(args.out, record)
+    print(
+        f"{summary}\nwall {wall:.0f} s, memory at most {peak_total / 2**30:.2f} GB in all "
+        f"(at {peak_at:.0f} s), {peak_single / 2**30:.2f} GB in one process -> {args.out}"
+    )
+    sys.exit(proc.returncode)
+
+
+if __name__ == "__main__":
+    main()
