@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -53,9 +54,9 @@ def process_table() -> dict[int, tuple[int, int, str]]:
 
 
 def without_paths(command: str) -> str:
-    """A command line with each absolute path cut to its last part (no machine's folders in
-    the record)."""
-    return " ".join(Path(word).name if word.startswith("/") else word for word in command.split())
+    """A command line with every absolute path in it (a word or an option's value) cut to its
+    last part: no machine's folders in the record."""
+    return re.sub(r"/[^\s=:,;'\"]+", lambda m: Path(m.group(0)).name, command)
 
 
 def descendants(root: int, table: dict) -> set[int]:
