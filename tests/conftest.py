@@ -36,17 +36,14 @@ from jaxplan import program_store  # noqa: E402
 # each test file whole on one worker (its module fixtures are built once). The files whose
 # compiled programs peak highest in memory share one group (``PEAK_MEMORY_FILES``: one worker,
 # one after the other), so that their peaks never add up. The files are handed out in the order
-# of ``SCHEDULE``, the others after them: pytest-xdist gives each worker two files at the start
-# (the second waits behind the first), so the long group goes first with a short file behind
-# it, the other worker takes the files that plan nothing while the first compiles the planner's
-# programs (the later planning files then load them from the session's cache instead of
-# compiling them again at the same time), and the long files are out before the short ones
-# fill the end. Timings per file: ``--durations=0`` (README: the suite's time and memory).
+# of ``SCHEDULE``, the others after them: the long ones first, so that the workers end
+# together (the peak-memory group, about two fifths of the suite's time, first; then the files
+# that plan nothing: MJX's rollout, the collision kernel), the short ones last. Timings per
+# file: ``--durations=0``; the suite's time and memory: ``scripts/bench_suite.py``.
 SCHEDULE = (
-    "test_pipeline.py",  # the peak-memory group: worker 1
-    "test_rollout.py",  # worker 2
-    "test_config.py",  # queued on worker 1 behind the group
-    "test_collision.py",  # queued on worker 2
+    "test_pipeline.py",
+    "test_rollout.py",
+    "test_collision.py",
     "test_kinematics.py",
     "test_sharding.py",
     "test_batch.py",
@@ -84,10 +81,10 @@ def _available_memory() -> int:
 
 
 def pytest_xdist_auto_num_workers(config):
-    """``-n auto``: a worker per core, at most ``WORKERS_AT_MOST`` (the slowest group takes
-    about a third of the suite's time, so more do not help) and one per
-    ``WORKER_MEMORY_BYTES`` of available memory (a worker peaks at about 2.5 GB, the Ray test's
-    processes add about 2 GB): on a machine with less than 8 GB free the suite runs in one
+    """``-n auto``: a worker per core, at most ``WORKERS_AT_MOST`` (the peak-memory group takes
+    about two fifths of the suite's time, so more do not help) and one per
+    ``WORKER_MEMORY_BYTES`` of available memory (a worker peaks at about 2.5 GiB, the Ray test's
+    processes add about 2 GiB): on a machine with less than 8 GB free the suite runs in one
     worker. ``PYTEST_XDIST_AUTO_NUM_WORKERS`` or ``-n N`` choose another count, ``-n 0`` none."""
     if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
         return None  # the user's count, as pytest-xdist reads it
