@@ -5,24 +5,12 @@ cache on, a later process loads the compiled program from disk instead. The fold
 ``$JAXPLAN_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxplan/jax``, else ``~/.cache/jaxplan/jax``;
 ``JAXPLAN_NO_CACHE=1`` (the command line's ``--no-cache``) turns it off. A cache folder that the
 user configured in JAX itself (``jax_compilation_cache_dir``) is left as it is.
-
-The folder jaxplan configures holds at most ``MAX_BYTES`` of JAX's entries (the least recently
-used go first). The bound also makes JAX take a file lock around each read and write of the
-folder, so processes that share it (Ray workers, the test suite's parallel workers, a user's
-shell beside a batch run) never read an entry another one is half-way through writing. JAX's
-eviction reads an access-time file beside every entry; entries written without the bound (by
-an earlier jaxplan, or by JAX alone) have none, and would make every later write fail, so
-``enable`` gives them one (their modification time) first.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-
-_ENTRY, _ACCESS_TIME = "-cache", "-atime"  # JAX's file suffixes (jax._src.lru_cache)
-
-MAX_BYTES = 4 << 30
 
 
 def cache_dir() -> Path | None:
@@ -52,23 +40,4 @@ def enable() -> Path | None:
         return None
     jax.config.update("jax_compilation_cache_dir", str(directory))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
-    backfill_access_times(directory)
-    jax.config.update("jax_compilation_cache_max_size", MAX_BYTES)
     return directory
-
-
-def backfill_access_times(directory: Path) -> int:
-    """Give every JAX cache entry in ``directory`` that has no access-time file one (its
-    modification time, in JAX's format: nanoseconds, 8 bytes little-endian); returns how many
-    it wrote. Entries it cannot stat or write are left as they are."""
-    written = 0
-    for entry in directory.glob(f"*{_ENTRY}"):
-        stamp = entry.with_name(entry.name[: -len(_ENTRY)] + _ACCESS_TIME)
-        if stamp.exists():
-            continue
-        try:
-            stamp.write_bytes(entry.stat().st_mtime_ns.to_bytes(8, "little"))
-            written += 1
-        except OSError:
-            continue
-    return written

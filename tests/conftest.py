@@ -37,7 +37,7 @@ from jaxplan import program_store  # noqa: E402
 # compiled programs peak highest in memory share one group (``PEAK_MEMORY_FILES``: one worker,
 # one after the other), so that their peaks never add up. The files are handed out in the order
 # of ``SCHEDULE``, the others after them: the long ones first, so that the workers end
-# together (the peak-memory group, about two fifths of the suite's time, first; then the files
+# together (the peak-memory group first; then the files
 # that plan nothing: MJX's rollout, the collision kernel), the short ones last. Timings per
 # file: ``--durations=0``; the suite's time and memory: ``scripts/bench_suite.py``.
 SCHEDULE = (
@@ -81,8 +81,8 @@ def _available_memory() -> int:
 
 
 def pytest_xdist_auto_num_workers(config):
-    """``-n auto``: a worker per core, at most ``WORKERS_AT_MOST`` (the peak-memory group takes
-    about two fifths of the suite's time, so more do not help) and one per
+    """``-n auto``: a worker per core, at most ``WORKERS_AT_MOST`` (the peak-memory group is a
+    large share of the suite's time, so more do not help) and one per
     ``WORKER_MEMORY_BYTES`` of available memory (a worker peaks at about 2.5 GiB, the Ray test's
     processes add about 2 GiB): on a machine with less than 8 GB free the suite runs in one
     worker. ``PYTEST_XDIST_AUTO_NUM_WORKERS`` or ``-n N`` choose another count, ``-n 0`` none."""

@@ -132,28 +132,3 @@ def test_the_folder_follows_the_cache_switch(monkeypatch, tmp_path, value, jax_c
     assert program_store.folder() == tmp_path / "jax" / "programs"
     monkeypatch.setenv("JAXPLAN_NO_CACHE", value)
     assert program_store.folder() is None
-
-
-def test_a_cache_written_without_access_times_takes_new_entries(tmp_path):
-    """A cache folder whose JAX entries have no access-time file (written without the size
-    bound: an earlier jaxplan, or JAX alone) gets one per entry when the cache is turned on, and
-    a new process then writes its own entries there (JAX's eviction reads every entry's
-    access time: without them each write failed with a warning, here an error)."""
-    cache = tmp_path / "cache"
-    cache.mkdir()
-    (cache / "jit_earlier-0123-cache").write_bytes(b"an entry of an earlier process")
-    script = (
-        "import jax, jax.numpy as jnp\n"
-        "from jaxplan import compile_cache\n"
-        "compile_cache.enable()\n"
-        "print(jax.jit(lambda x: x * 2.0 + 1.0)(jnp.arange(3.0)))\n"
-    )
-    environment = {**os.environ, "JAXPLAN_CACHE_DIR": str(cache), "JAX_PLATFORMS": "cpu"}
-    environment.pop("JAXPLAN_NO_CACHE", None)
-    done = subprocess.run([sys.executable, "-W", "error", "-c", script], env=environment,
-                          capture_output=True, text=True, timeout=300)  # fmt: skip
-    assert done.returncode == 0, done.stderr[-2000:]
-    assert (cache / "jit_earlier-0123-atime").is_file()
-    entries = sorted(p.name for p in cache.glob("*-cache"))
-    assert len(entries) > 1, entries  # the new process's programs were written
-    assert all((cache / (name[: -len("-cache")] + "-atime")).is_file() for name in entries)
