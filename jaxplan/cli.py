@@ -159,7 +159,8 @@ def _plan(args: argparse.Namespace) -> int:
     if result.execution_time_s is not None:
         print(
             f"  simulated execution {result.execution_time_s:.2f} s (fastest executable of "
-            f"{len(result.simulated_seeds)} simulated; lowest-cost seed {result.lowest_cost})"
+            f"{len(result.candidate_seeds)} candidates, {len(result.simulated_seeds)} simulated "
+            f"quickest first; lowest-cost seed {result.lowest_cost})"
         )
     print(f"  planning time {result.planning_time_s:.2f} s -> {path}")
     if result.task_time_s is not None:

@@ -148,6 +148,12 @@ class ExecutionConfig:
     candidates: int = 8
     """Verified seeds simulated: the quickest by their timed motion, at most this many, plus
     the cheapest verified seed if it is not among them."""
+    simulate_all: bool = False
+    """False: the candidates are simulated quickest first, in rounds as wide as the backend
+    runs at once (the C backend's threads; MJX: all in one), until a round holds an executable
+    one: the plan returned is the same as with every candidate simulated (the quickest
+    executable one), the slower candidates of later rounds are left unsimulated (no verdict).
+    True: every candidate is simulated (studies that compare them)."""
     backend: str | None = None
     """Rollout backend: ``c`` (``mujoco.rollout``) or ``mjx``; default: ``mjx`` on a GPU."""
     grasp_speed: float = GRASP_SPEED
@@ -165,6 +171,7 @@ _FLAT: dict[str, tuple[str | None, str]] = {
     "verify_resolution": ("verification", "resolution"),
     "simulate": ("execution", "simulate"),
     "simulate_candidates": ("execution", "candidates"),
+    "simulate_all": ("execution", "simulate_all"),
     "backend": ("execution", "backend"),
     "grasp_speed": ("execution", "grasp_speed"),
     "dwell_s": ("execution", "dwell_s"),
@@ -176,7 +183,7 @@ _SOLVER_LATER = {"stop_fraction": 1.0}
 """``SolverConfig`` fields added after records were written, with the value that a record
 without them means (it is left out of a record that has it, so old trial keys stay)."""
 
-_BEFORE = {"sweep": 0, "rounds": 1}
+_BEFORE = {"sweep": 0, "rounds": 1, "simulate_all": True}
 """Flat names added later whose default changed what a plan does: a record without one means
 this value (the runs before it), and one that has it leaves it out at this value."""
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
@@ -123,6 +124,38 @@ class Execution:
     def __getitem__(self, index) -> Execution:
         index = np.atleast_1d(np.arange(self.num_candidates)[index])
         return jax.tree_util.tree_map(lambda x: x[index], self)
+
+
+def concatenate_executions(parts: Sequence[Execution]) -> Execution:
+    """The candidates of several batches as one (in order), the shorter horizons held at their
+    last tick to the longest one (as ``build_executions`` lays out a longer horizon: the
+    reference at rest, its gripper as commanded last). Batches of both modes make a ``mixed``
+    one (the simulation does not depend on the mode)."""
+    if not parts:
+        raise ConfigurationError("no executions to concatenate")
+    rates = {ex.rate for ex in parts}
+    if len(rates) > 1:
+        raise ConfigurationError(f"executions at different control rates {sorted(rates)} Hz")
+    modes = {ex.mode for ex in parts}
+    mode = modes.pop() if len(modes) == 1 else "mixed"
+    ticks = max(ex.num_ticks for ex in parts)
+
+    def held(x, zero: bool = False):
+        x = np.asarray(x)
+        pad = np.repeat(x[:, -1:], ticks - x.shape[1], axis=1)
+        return np.concatenate([x, np.zeros_like(pad) if zero else pad], axis=1)
+
+    padded = [
+        dataclasses.replace(
+            ex,
+            mode=mode,
+            q_ref=held(ex.q_ref),
+            qd_ref=held(ex.qd_ref, zero=True),
+            gripper=held(ex.gripper),
+        )
+        for ex in parts
+    ]
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *padded)
 
 
 def _knot_times(timed, points_per_segment: int, knots_per_segment: int = 1) -> np.ndarray:

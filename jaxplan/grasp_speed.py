@@ -145,7 +145,12 @@ def study_task(
     from .planner import fixed_shapes
     from .task import resolve_task
 
-    config = config.replace(grasp_speed=min(speeds), simulate=True, simulate_candidates=candidates)
+    config = config.replace(
+        grasp_speed=min(speeds),
+        simulate=True,
+        simulate_candidates=candidates,
+        simulate_all=True,  # every candidate is studied
+    )
     start = time.perf_counter()
     result = plan(scene, mode="one-step", num_seeds=num_seeds, key=key, config=config)
     seeds = list(result.simulated_seeds)

@@ -9,14 +9,16 @@ hand) from where it ends. The candidates come from ``jaxplan.planner`` (every se
 compiled call); MuJoCo's collision detection on the real geometry checks them
 (``jaxplan.verify``); with simulation on (the default) the verified seeds that would run fastest
 are timed (``jaxplan.execution``) and executed in MuJoCo with a real grasp
-(``jaxplan.rollout``), and the fastest executable one is returned; without it, the cheapest
-verified seed.
+(``jaxplan.rollout``), quickest first and as many at a time as the backend runs side by side,
+until one is executable (``simulate_in_rounds``), and the fastest executable one is returned;
+without it, the cheapest verified seed.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 
 import jax
 import numpy as np
@@ -25,7 +27,7 @@ from jax.sharding import Mesh
 from . import compile_cache
 from .config import PlanConfig
 from .errors import ConfigurationError
-from .execution import Execution, motion_times
+from .execution import Execution, concatenate_executions, motion_times
 from .grasps import Grasp
 from .planner import (
     Candidates,
@@ -39,7 +41,7 @@ from .planner import (
     seed_integer,
 )
 from .progress import Progress, silent
-from .rollout import Tolerances, Verdict, evaluate, fastest_executable
+from .rollout import Tolerances, Verdict, evaluate, fastest_executable, parallel_width
 from .scene import Scene
 from .solver import Status
 from .task import Task
@@ -89,7 +91,12 @@ class Plan:
     """Per seed: its simulated execution's verdict, None where it was not simulated (empty
     without simulation)."""
     simulated_seeds: tuple[int, ...] = ()
-    """The simulated seeds, in the order of ``executions``."""
+    """The simulated seeds, quickest timed motion first, in the order of ``executions``: the
+    rounds of ``candidate_seeds`` until one held an executable seed
+    (``ExecutionConfig.simulate_all``: all of them)."""
+    candidate_seeds: tuple[int, ...] = ()
+    """The verified seeds chosen for simulation (``ExecutionConfig.candidates`` quickest and
+    the cheapest), quickest first; empty without simulation."""
     executions: Execution | None = None
     """The timed executions of ``simulated_seeds`` (``execution.Execution``); None without
     simulation."""
@@ -395,6 +402,33 @@ def execute_seeds(
     return verdicts, ex
 
 
+def simulate_in_rounds(
+    candidates: list[int],
+    width: int,
+    execute: Callable[[list[int]], tuple[list[Verdict], Execution]],
+) -> tuple[list[int], list[Verdict], Execution]:
+    """Execute ``candidates`` (seeds, quickest timed motion first) ``width`` at a time with
+    ``execute(seeds) -> (verdicts, executions)`` until a round holds an executable one; returns
+    the executed seeds, their verdicts and executions (``concatenate_executions``). The
+    quickest executable candidate is the one executing all of them would find: every later
+    round's candidates take at least as long as this round's (ties go to the earlier one, as
+    ``rollout.fastest_executable`` does)."""
+    if width < 1:
+        raise ConfigurationError(f"width must be at least 1; got {width}")
+    done: list[int] = []
+    verdicts: list[Verdict] = []
+    parts: list[Execution] = []
+    for lo in range(0, len(candidates), width):
+        seeds = list(candidates[lo : lo + width])
+        round_verdicts, executions = execute(seeds)
+        done += seeds
+        verdicts += round_verdicts
+        parts.append(executions)
+        if any(v.executable for v in round_verdicts):
+            break
+    return done, verdicts, concatenate_executions(parts)
+
+
 def _finish(
     p: Prepared,
     candidates: Candidates,
@@ -404,7 +438,8 @@ def _finish(
 ) -> Plan:
     """Verify converged seeds and assemble the Plan: the cheapest verified seed; with
     simulation also the quickest ones (by their timed motion) until the execution's
-    ``candidates`` pass, all of which are simulated. ``verify=False`` (a two-step whose pick
+    ``candidates`` pass, which are simulated quickest first (``simulate_in_rounds``, as wide
+    as the backend runs at once, unless ``simulate_all``). ``verify=False`` (a two-step whose pick
     plans all failed verification) checks none: the plan fails. ``place_from``: two-step, when
     the place planning began (``Plan.place_planning_time_s``)."""
     fields = candidates.result
@@ -455,19 +490,30 @@ def _finish(
     lowest_cost = next((s for s in order[: check.candidates] if passes(s)), None)
     if lowest_cost is not None and lowest_cost not in passed:
         passed.append(lowest_cost)  # simulated too: what taking the lowest cost would give
-    best, verdicts, executions = lowest_cost, (), None
+    best, verdicts, executions, simulated = lowest_cost, (), None, []
+    candidate_seeds = tuple(passed) if run.simulate else ()
     planned = time.perf_counter()
     if run.simulate and passed:
-        progress("simulate", f"{len(passed)} verified seeds executed in MuJoCo")
-        checked, executions = execute_seeds(
-            p.scene, p.task, waypoints, passed, p.grasp_of_seed, p.mode, pick_wp, place_wp,
-            p.config,
+        width = None if run.simulate_all else parallel_width(run.backend)
+        width = len(passed) if width is None else width
+        progress(
+            "simulate",
+            f"{len(passed)} verified seeds, quickest first, executed in MuJoCo"
+            + ("" if width >= len(passed) else f" {width} at a time until one is executable"),
+        )
+        simulated, checked, executions = simulate_in_rounds(
+            passed,
+            width,
+            lambda seeds: execute_seeds(
+                p.scene, p.task, waypoints, seeds, p.grasp_of_seed, p.mode, pick_wp, place_wp,
+                p.config,
+            ),
         )  # fmt: skip
         per_seed: list[Verdict | None] = [None] * len(status)
-        for s, v in zip(passed, checked, strict=True):
+        for s, v in zip(simulated, checked, strict=True):
             per_seed[s] = v
         verdicts = tuple(per_seed)
-        best = None if (i := fastest_executable(checked)) is None else passed[i]
+        best = None if (i := fastest_executable(checked)) is None else simulated[i]
     simulation_time = time.perf_counter() - planned
     return Plan(
         mode=p.mode,
@@ -488,7 +534,8 @@ def _finish(
         planning_time_s=planned - p.start,
         simulation_time_s=simulation_time,
         verdicts=verdicts,
-        simulated_seeds=tuple(passed) if run.simulate else (),
+        simulated_seeds=tuple(simulated),
+        candidate_seeds=candidate_seeds,
         executions=executions,
         lowest_cost=lowest_cost,
         place_planning_time_s=None if place_from is None else planned - place_from,

@@ -143,6 +143,7 @@ def plan_record(result, scene, plan_dir: str | os.PathLike, perceived: bool = Fa
         "execution_time_s": result.execution_time_s,
         "simulation": {
             "verdict": None if verdict is None else jsonable(verdict),
+            "candidate_seeds": list(result.candidate_seeds),
             "simulated_seeds": list(result.simulated_seeds),
             "simulation_time_s": result.simulation_time_s,
         },

@@ -860,6 +860,15 @@ def default_backend() -> str:
     return "mjx" if jax.default_backend() == "gpu" else "c"
 
 
+def parallel_width(backend: str | None = None, nthread: int | None = None) -> int | None:
+    """How many candidates a backend simulates side by side: the C backend one per thread
+    (``nthread``, default every CPU, as ``run``), MJX a whole batch in one call (None)."""
+    backend = default_backend() if backend is None else choose("backend", backend, BACKENDS)
+    if backend == "c":
+        return max(1, (os.cpu_count() or 1) if nthread is None else nthread)
+    return None
+
+
 def run(
     scene: Scene | Simulator,
     executions: Execution,

@@ -5,8 +5,10 @@ Each task (``jaxplan.random_scene``: object pose on the table, shelf position) i
 modes with ``--seeds`` seeds (``--task-batch`` tasks per compiled call, ``plan_many``); the
 verified seeds (at most ``--candidates``: the quickest by their timed motion, and the cheapest
 verified one besides) are timed and executed in MuJoCo
-(``jaxplan.rollout``) and judged. Per task and mode it records the fastest executable candidate's
-execution time and the lowest-cost verified seed's (and whether that one was executable).
+(``jaxplan.rollout``) and judged, as ``plan()`` does: quickest first, until one is executable
+(``--simulate-all``: every one). Per task and mode it records the fastest executable candidate's
+execution time and the lowest-cost verified seed's (and whether that one was executable), where
+that one was simulated.
 
 The summary compares the modes on the tasks where both found an executable plan: the ratio of
 one-step to two-step execution time per task (median, mean) and of their means (the issue's
@@ -75,6 +77,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument(
         "--grasp-speed", type=float, default=None, metavar="M_PER_S",
         help="one-step: the palm's speed bound at the pick (default: jaxplan.config.GRASP_SPEED)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--simulate-all", action="store_true",
+        help="simulate every candidate (the lowest-cost comparison on every task); default: as "
+        "plan() does, quickest first until one is executable",
     )  # fmt: skip
     parser.add_argument(
         "--check", action="store_true",
@@ -194,6 +201,7 @@ def summarise(tasks: dict[str, dict], modes: list[str]) -> dict:
         ok = [r for r in rows if r["success"]]
         checked = [r for r in ok if r.get("independent_problems") is not None]
         false = [r for r in checked if r["independent_problems"]]
+        low = [r for r in ok if r["lowest_cost_executable"] is not None]  # simulated
         gains = [
             r["lowest_cost_execution_time_s"] - r["execution_time_s"]
             for r in ok
@@ -213,8 +221,9 @@ def summarise(tasks: dict[str, dict], modes: list[str]) -> dict:
                 [r["motion_profile"]["slow_time_s"] for r in ok if r.get("motion_profile")]
             ),
             "stops": _stats([r["motion_profile"]["stops"] for r in ok if r.get("motion_profile")]),
+            "lowest_cost_seed_simulated": len(low),
             "lowest_cost_seed_executable_rate": (
-                sum(bool(r["lowest_cost_executable"]) for r in ok) / len(ok) if ok else None
+                sum(bool(r["lowest_cost_executable"]) for r in low) / len(low) if low else None
             ),
             "rescued_by_simulation": sum(r["lowest_cost_executable"] is False for r in ok),
             "fastest_over_lowest_cost_gain_s": _stats(gains),
@@ -276,7 +285,10 @@ def main(argv=None) -> None:
     if args.device == "gpu" and jax.default_backend() != "gpu":
         sys.exit("--device gpu: JAX sees no GPU")
     config = PlanConfig().replace(
-        simulate=True, simulate_candidates=args.candidates, backend=args.backend
+        simulate=True,
+        simulate_candidates=args.candidates,
+        backend=args.backend,
+        simulate_all=args.simulate_all,
     )
     if args.grasp_speed is not None:
         config = config.replace(grasp_speed=args.grasp_speed)
@@ -298,6 +310,7 @@ def main(argv=None) -> None:
                 "seeds": args.seeds,
                 "task_batch": args.task_batch,
                 "candidates": args.candidates,
+                "simulate_all": args.simulate_all,
                 "modes": args.modes,
                 "backend": args.backend,
                 "device": jax.default_backend(),

@@ -96,28 +96,7 @@ def candidates(robot, count: int, noise: float, seed: int = 0) -> execution.Exec
             )
         )
     parts.append(execution.build_executions(robot, w[half:], mode="two-step", pick_waypoint=PICK))
-    num_ticks = max(p.num_ticks for p in parts)
-    return concatenate(parts, num_ticks)
-
-
-def concatenate(parts: list[execution.Execution], num_ticks: int) -> execution.Execution:
-    """One batch of executions (one-step and two-step), padded to ``num_ticks`` by holding."""
-
-    arrays = {}
-    for name in ("q_ref", "qd_ref", "gripper"):
-        rows = []
-        for p in parts:
-            x = np.asarray(getattr(p, name))
-            extra = num_ticks - x.shape[1]
-            hold = np.repeat(x[:, -1:], extra, axis=1)
-            if name == "qd_ref":
-                hold = np.zeros_like(hold)
-            rows.append(np.concatenate([x, hold], axis=1))
-        arrays[name] = np.concatenate(rows)
-    for name in ("close_tick", "release_tick", "end_tick", "pick_support_until",
-                 "place_support_from", "palm_pick_pos", "palm_pick_rot", "motion_time", "ok"):  # fmt: skip
-        arrays[name] = np.concatenate([np.asarray(getattr(p, name)) for p in parts])
-    return execution.Execution(rate=parts[0].rate, mode="mixed", **arrays)
+    return execution.concatenate_executions(parts)
 
 
 def timed(fn, repeats: int) -> tuple[float, list[float]]:

@@ -44,6 +44,16 @@ def test_record_round_trips_and_names_every_setting():
     assert set(PlanConfig().to_record()) <= set(setting_names())
 
 
+def test_records_without_simulate_all_mean_every_candidate_simulated():
+    """Runs recorded before the rounds simulated every candidate: a record without the
+    setting reads back so, and today's default (rounds) is written out."""
+    old = PlanConfig().replace(simulate_all=True).to_record()
+    assert "simulate_all" not in old
+    assert PlanConfig.from_record(old).execution.simulate_all is True
+    assert PlanConfig().to_record()["simulate_all"] is False
+    assert PlanConfig.from_record(PlanConfig().to_record()).execution.simulate_all is False
+
+
 def _stored_trials():
     return (
         sorted(RESULTS.glob("sweep_*/trials/*.json"))[:6]

@@ -72,7 +72,9 @@ def test_one_task_of_the_study_agrees_with_plan_at_its_slowest_speed(scene, tmp_
     every candidate, fails); a looser bound never slows a candidate by more than a tick, and
     the palm passes the pick no faster than the bound."""
     speeds = [0.005, 0.05]
-    config = PlanConfig().replace(grasp_speed=0.005, simulate=True, simulate_candidates=2)
+    config = PlanConfig().replace(
+        grasp_speed=0.005, simulate=True, simulate_candidates=2, simulate_all=True
+    )
     record = grasp_speed.study_task(scene, speeds, 8, 0, 2, PlanConfig())
     reference = plan(scene, num_seeds=8, key=0, config=config)
     assert record["candidate_seeds"] == list(reference.simulated_seeds)

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import jaxplan
-from jaxplan import pipeline, plan_file, planner, program_store
+from jaxplan import pipeline, plan_file, planner, program_store, rollout
 from jaxplan.choices import MODES
 from jaxplan.config import PlanConfig
-from jaxplan.execution import motion_profile
+from jaxplan.execution import Execution, motion_profile
 from jaxplan.pipeline import plan, plan_many
 from jaxplan.scenarios import random_scene
 from jaxplan.solver import Status
@@ -306,6 +306,100 @@ def test_simulated_selection_returns_only_an_executable_seed(scene):
         assert chosen.executable
         assert all(v.execution_time_s >= chosen.execution_time_s for v in verdicts if v.executable)
         assert result.execution_time_s == chosen.execution_time_s
+
+
+def test_simulating_quickest_first_returns_what_simulating_every_candidate_does(scene):
+    """``plan()`` simulates its candidates quickest first, a round at a time, until one is
+    executable; simulating every one of them (the oracle: ``execute_seeds`` on all the
+    candidate seeds in one batch) finds the same quickest executable seed, and the same
+    verdict for each seed simulated in both."""
+    config = PlanConfig().replace(simulate=True)
+    result = plan(scene, num_seeds=SEEDS, key=0, config=config)
+    assert result.success and result.candidate_seeds
+    simulated = result.simulated_seeds
+    assert simulated == result.candidate_seeds[: len(simulated)]
+    task = planner.fixed_shapes(resolve_task(scene), config)  # the planner's grasps
+    every, _ = pipeline.execute_seeds(
+        scene, task, result.waypoints, list(result.candidate_seeds), result.grasp, "one-step",
+        result.pick_waypoint, result.place_waypoint, config,
+    )  # fmt: skip
+    assert result.best == result.candidate_seeds[rollout.fastest_executable(every)]
+    for s, v in zip(result.candidate_seeds, every, strict=True):
+        if s in simulated:
+            assert result.verdicts[s].executable == v.executable
+            assert result.verdicts[s].execution_time_s == v.execution_time_s
+    assert result.best_execution.num_candidates == 1
+    assert int(result.best_execution.end_tick[0]) / result.best_execution.rate == (
+        result.execution_time_s
+    )
+
+
+def _verdict(executable: bool, time_s: float) -> rollout.Verdict:
+    return rollout.Verdict(
+        executable=executable, reasons=() if executable else ("made up",),
+        execution_time_s=time_s, tracking_error=0.0, palm_error_at_close=(0.0, 0.0),
+        place_error=0.0, tilt_deg=0.0, carry_tilt_deg=0.0, object_speed=0.0,
+        disallowed_contacts=(), displaced_objects=(), final_object_pos=(0.0, 0.0, 0.0),
+    )  # fmt: skip
+
+
+def _executions(ticks: list[int]) -> Execution:
+    """Made-up executions, one per entry, each moving for as many ticks as its entry (q_ref
+    = the tick, qd_ref = 1) and at rest after them (as ``build_executions`` lays them out)."""
+    longest = max(ticks)
+    k = np.minimum(np.arange(longest)[None], np.array(ticks)[:, None] - 1).astype(float)
+    q = np.repeat(k[..., None], 8, axis=2)
+    moving = np.arange(longest)[None, :, None] < np.array(ticks)[:, None, None]
+    n = len(ticks)
+    return Execution(
+        rate=100.0, mode="one-step", q_ref=q, qd_ref=np.where(moving, 1.0, 0.0) + 0 * q,
+        gripper=k,
+        close_tick=np.zeros(n, int), release_tick=np.array(ticks) - 1,
+        end_tick=np.array(ticks) - 1, pick_support_until=np.zeros(n),
+        place_support_from=np.zeros(n), palm_pick_pos=np.zeros((n, 3)),
+        palm_pick_rot=np.broadcast_to(np.eye(3), (n, 3, 3)), motion_time=np.zeros(n),
+        ok=np.ones(n, bool),
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("width", [1, 2, 3, 16])
+def test_rounds_stop_at_the_first_executable_candidate_and_agree_with_all(width):
+    """``simulate_in_rounds`` on made-up candidates (quickest first, some executable): the
+    quickest executable one is the one of the whole set, the rounds stop after the first one
+    that holds it, and the executions are joined, the shorter ones held at their last tick."""
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        n = int(rng.integers(1, 10))
+        times = np.sort(rng.integers(100, 110, n)).tolist()  # ties too
+        ok = (rng.random(n) < 0.3).tolist()
+        seeds = rng.permutation(20)[:n].tolist()
+        truth = dict(zip(seeds, zip(ok, times, strict=True), strict=True))
+        calls = []
+
+        def execute(round_seeds, truth=truth, calls=calls):
+            calls.append(round_seeds)
+            verdicts = [_verdict(*truth[s]) for s in round_seeds]
+            return verdicts, _executions([truth[s][1] for s in round_seeds])
+
+        done, verdicts, ex = pipeline.simulate_in_rounds(seeds, width, execute)
+        every = [_verdict(*truth[s]) for s in seeds]
+        best_all = rollout.fastest_executable(every)
+        best = rollout.fastest_executable(verdicts)
+        assert (None if best is None else done[best]) == (
+            None if best_all is None else seeds[best_all]
+        )
+        assert done == seeds[: len(done)] and all(len(c) <= width for c in calls)
+        if best_all is None:
+            assert done == seeds
+        else:
+            assert len(done) == min(n, (best_all // width + 1) * width)
+        assert ex.num_candidates == len(done) and ex.num_ticks == max(truth[s][1] for s in done)
+        for i, s in enumerate(done):
+            q = np.asarray(ex.q_ref)[i, :, 0]
+            assert np.array_equal(q, np.minimum(np.arange(ex.num_ticks), truth[s][1] - 1))
+            assert np.all(np.asarray(ex.qd_ref)[i, truth[s][1] :] == 0.0)
+    with pytest.raises(jaxplan.ConfigurationError, match="width"):
+        pipeline.simulate_in_rounds([1], 0, execute)
 
 
 @pytest.mark.parametrize("mode", MODES)
