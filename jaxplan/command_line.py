@@ -62,8 +62,8 @@ def backend_option(parser: argparse.ArgumentParser) -> None:
         "--backend",
         choices=BACKENDS,
         default=None,
-        help="simulated execution: c (MuJoCo's multi-threaded mujoco.rollout) or mjx (MJX, "
-        "jitted); default: mjx when JAX runs on a GPU, else c",
+        help="simulated execution: c (MuJoCo's multi-threaded mujoco.rollout, the default on "
+        "every device: faster than MJX at the counts a plan simulates) or mjx (MJX, jitted)",
     )
 
 

@@ -855,9 +855,18 @@ def simulator(scene: Scene, contacts: ContactRules | None = None) -> Simulator:
     return entry[1]
 
 
+DEFAULT_BACKEND = "c"
+"""The rollout backend ``plan()`` uses unless told otherwise, on every device: the fastest
+measured at the candidate counts it simulates (at most ``ExecutionConfig.candidates`` plus one).
+On an H100 machine (``scripts/bench_rollout.py --device gpu --backends c mjx --sizes 8 64``,
+``results/bench_rollout_gpu_small.json``) the C backend on its 16 cores ran 53k physics steps/s
+at 8 candidates and 86k at 64, MJX on the GPU 2.5k and 13k; MJX reaches 91k-181k only at
+1,024-8,192 candidates (``results/bench_rollout_gpu_h200.log``)."""
+
+
 def default_backend() -> str:
-    """``mjx`` when JAX's default device is a GPU, else ``c``."""
-    return "mjx" if jax.default_backend() == "gpu" else "c"
+    """The backend of a call that names none (``DEFAULT_BACKEND``)."""
+    return DEFAULT_BACKEND
 
 
 def parallel_width(backend: str | None = None, nthread: int | None = None) -> int | None:
@@ -899,7 +908,7 @@ def simulate(
     Args:
         scene: the scene (or its ``Simulator``, to reuse the resolved models).
         executions: timed executions (``jaxplan.execution.build_executions``).
-        backend: ``c`` (``mujoco.rollout``, the default on CPU) or ``mjx`` (the default on GPU).
+        backend: ``c`` (``mujoco.rollout``, the default: ``DEFAULT_BACKEND``) or ``mjx``.
         tolerances: what executable allows (default ``Tolerances()``).
         nthread: C backend threads (default: every CPU).
         memory_mb: C backend: candidates are simulated in groups whose recorded states fit this.
