@@ -323,6 +323,8 @@ def test_simulating_quickest_first_returns_what_simulating_every_candidate_does(
         scene, task, result.waypoints, list(result.candidate_seeds), result.grasp, "one-step",
         result.pick_waypoint, result.place_waypoint, config,
     )  # fmt: skip
+    times = [v.execution_time_s for v in every]
+    assert times == sorted(times)  # the rounds' premise: the candidates come quickest first
     assert result.best == result.candidate_seeds[rollout.fastest_executable(every)]
     for s, v in zip(result.candidate_seeds, every, strict=True):
         if s in simulated:
