@@ -106,9 +106,9 @@ class SeedingConfig:
 
     ik_restarts: int = 16
     """IK restarts per grasp and target (8 grasps: 128 IK problems per pose). 16, not the 32 of
-    earlier revisions: the IK phase of a warm default plan 0.83-0.88 s against 2.7-3.1 s on
-    the 2-core CPU, with as many verified plans on 100 random tasks (95 of 100 in each mode); 12
-    lost two of them in two-step (see the README)."""
+    earlier revisions: the IK phase of a warm default plan 0.83-0.88 s on the 2-core CPU
+    (``results/bench_plan_cpu_tasks100_ik16.json``), with as many verified plans on 100 random
+    tasks (95 of 100 in each mode); 12 lost two of them in two-step (see the README)."""
     pairing: str = "nearest"
     """How a seed's place IK solution is paired with its pick solution: ``nearest`` (one of
     the three closest in the arm joints: the carrying segment turns the wrist least) or
