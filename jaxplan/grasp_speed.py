@@ -145,15 +145,10 @@ def study_task(
     from .planner import fixed_shapes
     from .task import resolve_task
 
-    config = config.replace(
-        grasp_speed=min(speeds),
-        simulate=True,
-        simulate_candidates=candidates,
-        simulate_all=True,  # every candidate is studied
-    )
+    config = config.replace(grasp_speed=min(speeds), simulate=True, simulate_candidates=candidates)
     start = time.perf_counter()
     result = plan(scene, mode="one-step", num_seeds=num_seeds, key=key, config=config)
-    seeds = list(result.simulated_seeds)
+    seeds = list(result.candidate_seeds)  # every one is executed below, at every speed
     record: dict[str, Any] = {
         "success": bool(seeds),
         "planning_time_s": result.planning_time_s,
