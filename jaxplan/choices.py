@@ -3,8 +3,9 @@ line builds its parser, and answers ``--help``, without importing JAX)."""
 
 MODES = ("one-step", "two-step")
 """Planning modes: the whole task as one trajectory, or the classical pick plan then place plan."""
-BACKENDS = ("c", "mjx")
-"""Rollout backends of the simulated execution: MuJoCo's C ``mujoco.rollout``, or MJX."""
+BACKENDS = ("c", "mjx", "warp")
+"""Rollout backends of the simulated execution: MuJoCo's C ``mujoco.rollout``, MJX, or MuJoCo
+Warp."""
 DEVICES = ("cpu", "gpu")
 """Where JAX runs."""
 AXES = ("seeds", "solver", "waypoints", "interp")

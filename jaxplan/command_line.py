@@ -57,13 +57,14 @@ def device_option(parser: argparse.ArgumentParser) -> None:
 
 
 def backend_option(parser: argparse.ArgumentParser) -> None:
-    """``--backend c|mjx``: the simulated execution's rollout backend."""
+    """``--backend c|mjx|warp``: the simulated execution's rollout backend."""
     parser.add_argument(
         "--backend",
         choices=BACKENDS,
         default=None,
         help="simulated execution: c (MuJoCo's multi-threaded mujoco.rollout, the default on "
-        "every device: faster than MJX at the counts a plan simulates) or mjx (MJX, jitted)",
+        "every device: faster than MJX at the counts a plan simulates), mjx (MJX, jitted) or "
+        'warp (MuJoCo Warp on a CUDA GPU; pip install -e ".[warp]")',
     )
 
 

@@ -158,7 +158,7 @@ class ExecutionConfig:
     executable one), the slower candidates of later rounds are left unsimulated (no verdict).
     True: every candidate is simulated (studies that compare them)."""
     backend: str | None = None
-    """Rollout backend: ``c`` (``mujoco.rollout``) or ``mjx``; default (None): ``c`` on every
+    """Rollout backend: ``c`` (``mujoco.rollout``), ``mjx`` or ``warp``; default (None): ``c`` on every
     device (``rollout.DEFAULT_BACKEND``: the faster at the counts a plan simulates)."""
     grasp_speed: float = GRASP_SPEED
     """One-step: the largest palm speed at the pick [m/s]."""

@@ -1,6 +1,6 @@
 """Simulated execution: every candidate pick-and-place run in MuJoCo, with a verdict.
 
-``simulate(scene, executions, backend="c" | "mjx")`` runs a batch of timed executions
+``simulate(scene, executions, backend="c" | "mjx" | "warp")`` runs a batch of timed executions
 (``jaxplan.execution.build_executions``) from the scene's start state and judges each one.
 
 **Control.** The position actuators of the 8 planning joints are stiff position servos tracking the
@@ -42,7 +42,10 @@ supports, the other objects with the table: 44 contact slots instead of 1,574); 
 is disallowed, so it is detected, not simulated: MJX's collision detection on the full model at each
 tick (the detector groups all pairs under one condim, which MJX compiles once per geom-type pair).
 If a disallowed contact happens the two backends may diverge after it, but both reject the
-candidate. Both use the model's own solver (Newton) and integrator.
+candidate. ``warp``: MuJoCo Warp (``jaxplan.rollout_warp``, the optional ``warp`` extra), a
+world per candidate on a CUDA GPU (or Warp's CPU device), the C backend's model and contact
+sensors, every contact simulated, float32. All use the model's own solver (Newton) and
+integrator.
 
 **Physics.** The object is held by friction alone, so ``models/hsr/hsr.xml`` uses elliptic
 friction cones with ``impratio`` 10 (with pyramidal cones the juice box crept about 1 cm down
@@ -457,7 +460,7 @@ class Simulator:
         place = (s[..., 5] > 0.5) & (t[None] < np.asarray(ex.place_support_from)[:, None])
         return np.stack([robot, scene, pick, place], axis=-1)
 
-    def _deepest_contacts(self, data: mujoco.MjData, state: np.ndarray) -> np.ndarray:
+    def deepest_contacts(self, data: mujoco.MjData, state: np.ndarray) -> np.ndarray:
         """(4, 2) geom pair of the deepest contact of each class in a state."""
         model = self.model_c
         mujoco.mj_setState(model, data, state, _FULL)
@@ -564,7 +567,7 @@ class Simulator:
         out["first_contact_tick"][idx] = first
         for row, i in enumerate(idx):
             for tick in sorted({int(x) for x in first[row] if x >= 0}):
-                pairs = self._deepest_contacts(data, at_ticks[row, tick])
+                pairs = self.deepest_contacts(data, at_ticks[row, tick])
                 for c in range(len(CATEGORIES)):
                     if first[row, c] == tick:
                         out["contact_geoms"][i, c] = pairs[c]
@@ -871,7 +874,7 @@ def default_backend() -> str:
 
 def parallel_width(backend: str | None = None, nthread: int | None = None) -> int | None:
     """How many candidates a backend simulates side by side: the C backend one per thread
-    (``nthread``, default every CPU, as ``run``), MJX a whole batch in one call (None)."""
+    (``nthread``, default every CPU, as ``run``), MJX and Warp a whole batch in one call (None)."""
     backend = default_backend() if backend is None else choose("backend", backend, BACKENDS)
     if backend == "c":
         return max(1, (os.cpu_count() or 1) if nthread is None else nthread)
@@ -891,6 +894,10 @@ def run(
     backend = default_backend() if backend is None else choose("backend", backend, BACKENDS)
     if backend == "c":
         return sim.rollout_c(executions, nthread=nthread, memory_mb=memory_mb)
+    if backend == "warp":
+        from .rollout_warp import rollout_warp
+
+        return Summary(**rollout_warp(sim, executions))
     return sim.rollout_mjx(executions)
 
 
@@ -908,7 +915,8 @@ def simulate(
     Args:
         scene: the scene (or its ``Simulator``, to reuse the resolved models).
         executions: timed executions (``jaxplan.execution.build_executions``).
-        backend: ``c`` (``mujoco.rollout``, the default: ``DEFAULT_BACKEND``) or ``mjx``.
+        backend: ``c`` (``mujoco.rollout``, the default: ``DEFAULT_BACKEND``), ``mjx`` or
+            ``warp`` (MuJoCo Warp).
         tolerances: what executable allows (default ``Tolerances()``).
         nthread: C backend threads (default: every CPU).
         memory_mb: C backend: candidates are simulated in groups whose recorded states fit this.

@@ -58,6 +58,9 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--noise", type=float, default=0.002)
     parser.add_argument("--x64", action="store_true", help="MJX in float64 (C is always)")
+    parser.add_argument("--agreement", type=int, default=0,
+                        help="full candidates simulated by C and by each other backend of "
+                             "--backends, their verdicts compared (default 0: none)")  # fmt: skip
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args()
@@ -114,6 +117,53 @@ def timed(fn, repeats: int) -> tuple[float, list[float]]:
     return first, times
 
 
+def agreement(sim, robot, backends: list[str], count: int, noise: float) -> dict:
+    """``count`` full candidates (seed 2) simulated by C and by each other backend: per backend
+    the candidates whose verdict differs (executable or not, and the reasons) and the largest
+    differences of what both measured."""
+    ex = candidates(robot, count, noise, seed=2)
+    reference = rollout.run(sim, ex, "c")
+    ref_verdicts = rollout.judge(sim, ex, reference)
+    out = {"candidates": count, "c_executable": int(sum(v.executable for v in ref_verdicts))}
+    for backend in backends:
+        if backend == "c":
+            continue
+        rollout.run(sim, ex.head(2), backend)  # compile or load the kernels first
+        t0 = time.perf_counter()
+        summary = rollout.run(sim, ex, backend)
+        wall = time.perf_counter() - t0
+        verdicts = rollout.judge(sim, ex, summary)
+        differ = [
+            i for i, (a, b) in enumerate(zip(ref_verdicts, verdicts, strict=True))
+            if a.executable != b.executable or a.reasons != b.reasons
+        ]  # fmt: skip
+        both = [i for i, v in enumerate(verdicts) if v.executable and ref_verdicts[i].executable]
+        pos = np.linalg.norm(summary.object_qpos[:, :3] - reference.object_qpos[:, :3], axis=1)
+        out[backend] = {
+            "executable": int(sum(v.executable for v in verdicts)),
+            "verdicts_differ": differ,
+            "verdicts_differ_detail": [
+                {
+                    "candidate": i,
+                    "c": list(ref_verdicts[i].reasons),
+                    backend: list(verdicts[i].reasons),
+                }
+                for i in differ
+            ],
+            "max_object_final_distance_m_both_executable": float(pos[both].max()) if both else None,
+            "max_tracking_error_difference": float(
+                np.abs(summary.tracking_error - reference.tracking_error).max()
+            ),
+            "first_contact_ticks_equal": int(
+                np.all(summary.first_contact_tick == reference.first_contact_tick, axis=1).sum()
+            ),
+            "wall_time_s": wall,
+        }
+        print(f"agreement {backend} vs c on {count} candidates: {len(differ)} verdicts differ; "
+              f"executable {out[backend]['executable']} vs {out['c_executable']}", flush=True)  # fmt: skip
+    return out
+
+
 def main() -> None:
     args = parse_args()
     if args.x64:
@@ -134,7 +184,7 @@ def main() -> None:
     for backend in args.backends:
         for size in args.sizes:
             ticks = args.ticks
-            if backend == "mjx" and args.device == "cpu":
+            if backend in ("mjx", "warp") and args.device == "cpu":
                 ticks = args.mjx_ticks[0] if size < 256 else args.mjx_ticks[1]
             ex = pool[np.arange(size)].head(ticks)
 
@@ -168,9 +218,9 @@ def main() -> None:
     t0 = time.perf_counter()
     ex = candidates(robot, args.full, args.noise, seed=1)
     build_s = time.perf_counter() - t0
-    if args.full_backend == "mjx":  # compile on a first call of the same shapes
+    if args.full_backend in ("mjx", "warp"):  # compile on a first call of the same shapes
         t0 = time.perf_counter()
-        rollout.run(sim, ex, "mjx")
+        rollout.run(sim, ex, args.full_backend)
         compile_and_run_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     summary = rollout.run(sim, ex, args.full_backend, nthread=nthread)
@@ -199,12 +249,15 @@ def main() -> None:
             (v.execution_time_s for v in verdicts if v.executable), default=None
         ),
     }
-    if args.full_backend == "mjx":
+    if args.full_backend in ("mjx", "warp"):
         full["first_call_s"] = compile_and_run_s
     print(
         f"full pick-and-place, {args.full} candidates ({args.full_backend}): build {build_s:.1f} s, "
         f"rollout {rollout_s:.1f} s, judge {judge_s:.1f} s; executable {full['executable']}",
         flush=True,
+    )
+    agree = (
+        agreement(sim, robot, args.backends, args.agreement, args.noise) if args.agreement else None
     )
     payload = {
         "meta": run_metadata(),
@@ -231,6 +284,7 @@ def main() -> None:
         ],
         "throughput": cells,
         "full_pick_and_place": full,
+        "agreement": agree,
     }
     write_json_atomic(args.out, payload)
     print(f"wrote {args.out}")

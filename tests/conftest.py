@@ -21,6 +21,8 @@ else:
     os.environ["JAXPLAN_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxplan-test-cache-")
     os.environ["JAXPLAN_TEST_SESSION_CACHE"] = os.environ["JAXPLAN_CACHE_DIR"]
     atexit.register(shutil.rmtree, os.environ["JAXPLAN_CACHE_DIR"], ignore_errors=True)
+# MuJoCo Warp's compiled kernels (the warp rollout backend) in the same session folder
+os.environ["WARP_CACHE_PATH"] = os.path.join(os.environ["JAXPLAN_CACHE_DIR"], "warp")
 
 import jax
 
@@ -43,6 +45,7 @@ from jaxplan import program_store  # noqa: E402
 SCHEDULE = (
     "test_pipeline.py",
     "test_rollout.py",
+    "test_rollout_warp.py",
     "test_collision.py",
     "test_kinematics.py",
     "test_sharding.py",

@@ -306,8 +306,8 @@ def test_one_step_beats_two_step(robot, sim, waypoints, two_step, two_step_c):
 
 
 def test_unknown_backend(scene, two_step):
-    with pytest.raises(jaxplan.ConfigurationError, match="valid choices: c, mjx"):
-        rollout.simulate(scene, two_step, "warp")
+    with pytest.raises(jaxplan.ConfigurationError, match="valid choices: c, mjx, warp"):
+        rollout.simulate(scene, two_step, "bullet")
 
 
 # --------------------------------------------------------------------------- MJX
