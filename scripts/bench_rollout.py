@@ -1,5 +1,5 @@
-"""Rollout throughput of the C (``mujoco.rollout``) and MJX backends, and the time to evaluate a
-batch of full pick-and-place candidates.
+"""Rollout throughput of the C (``mujoco.rollout``), MJX and Warp (MuJoCo Warp) backends, the
+time to evaluate a batch of full pick-and-place candidates, and the backends' agreement.
 
 Candidates: the planned default-scene trajectories of ``tests/data/rollout_plans.json`` (both
 planners' seeds with a straight final approach, ten in all), each executed one-step (grasp speed
@@ -9,15 +9,23 @@ are neither the start, the pre-grasp, the pick nor the place, so that every cand
 - **throughput**: physics steps per second (candidates x steps / wall time) of a warm call, for
   each backend and candidate count, on the first ``--ticks`` control ticks of the executions (5
   physics steps per tick). A rollout's cost is linear in its horizon, so the throughput of a
-  capped horizon is that of the whole execution; MJX on the CPU uses a shorter horizon
+  capped horizon is that of the whole execution; MJX and Warp on the CPU use a shorter horizon
   (``--mjx-ticks``) at the large counts. MJX's compile time is reported separately.
 - **full**: the time to build (time-parameterise), simulate and judge ``--full`` candidates of the
-  whole pick-and-place (the default backend of the device), and how many are executable.
+  whole pick-and-place (``--full-backend``; MJX and Warp after a first call that compiles), and
+  how many are executable. A backend's ``rollout_s`` includes the controls' inverse-dynamics
+  feed-forward (``Simulator.tick_controls``: ``mj_inverse`` at every tick, in Python on the
+  host).
+- **agreement** (``--agreement N``): N full candidates (another noise seed) simulated by C and
+  by each other backend of ``--backends``: the candidates whose verdicts differ, and the largest
+  differences of what both measured.
 
 Run from the repository root::
 
     python scripts/bench_rollout.py                       # CPU: results/bench_rollout.json
     python scripts/bench_rollout.py --quick               # a minute; results/bench_rollout_quick.json
+    python scripts/bench_rollout.py --device gpu --backends c warp mjx --sizes 8 64 1024 \
+        --full 1024 --full-backend warp --agreement 64    # the three side by side (warp extra)
     python scripts/bench_rollout.py --device gpu          # MJX 1,024-8,192 candidates and the
                                                           # 1,024-candidate full evaluation;
                                                           # results/bench_rollout_gpu.json
