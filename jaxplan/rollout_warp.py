@@ -35,8 +35,10 @@ from .errors import ConfigurationError
 NUM_CLASSES = 4
 """``rollout.CATEGORIES``: robot, object-scene, object-pick-support, object-place-support."""
 CONTACTS_PER_WORLD = 96
-"""Contact buffer per world (MuJoCo Warp shares one buffer of this times the worlds): the default
-scene's executions reach about 30 contacts at once (fingers, object, supports, other objects)."""
+"""Contact buffer per world (MuJoCo Warp shares one buffer of this times the worlds). A world
+that overflows it, or its constraint rows, is reported not finite, so not executable: no
+executable candidate is made up, at worst one is lost (``tests/test_rollout_warp.py`` asserts
+that its candidates stay finite)."""
 ROWS_PER_CONTACT = 6  # constraint rows: condim up to 6 with elliptic cones, plus the equalities
 
 
@@ -116,6 +118,7 @@ def _kernels(wp):
             )
             carry_up_z[b] = wp.min(carry_up_z[b], up_z)
 
+    # the C backend's rule (``Simulator._c_categories`` on the six sensor counts), per tick
     @wp.kernel
     def observe_contacts(
         tick: wp.array(dtype=wp.int32),

@@ -1,11 +1,12 @@
 """The ``warp`` rollout backend (MuJoCo Warp) against the C backend, on Warp's CPU device where
-there is no CUDA GPU (the whole pick-and-place on an H100 machine: ``scripts/bench_rollout.py
---agreement``, ``results/bench_rollout_gpu_warp.json``).
+there is no CUDA GPU (whole pick-and-place candidates: ``scripts/bench_rollout.py --agreement``,
+``results/bench_rollout_warp_cpu.json``).
 
-Warp's CPU device runs about 70 physics steps a second here, so the candidates are the first
-``TICKS`` control ticks of three executions of the default scene: the planned two-step
-pick-and-place, the same with its first waypoint perturbed, and one whose first waypoint bends
-the arm down until a finger pad touches the floor (a disallowed robot contact at about 2.7 s)."""
+Warp's CPU device runs about 60 physics steps a second for one world here (that JSON), so the
+candidates are the first ``TICKS`` control ticks of three executions of the default scene: the
+planned two-step pick-and-place, the same with its first waypoints perturbed, and one whose
+first waypoint bends the arm down until a finger pad touches the floor (a disallowed robot
+contact)."""
 
 import json
 from pathlib import Path
