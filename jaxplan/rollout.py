@@ -460,6 +460,18 @@ class Simulator:
         place = (s[..., 5] > 0.5) & (t[None] < np.asarray(ex.place_support_from)[:, None])
         return np.stack([robot, scene, pick, place], axis=-1)
 
+    def start_state(self) -> np.ndarray:
+        """The scene's start as a full physics state of ``model_c`` (``mj_getState``), the
+        rollouts' initial state; its positions at ``qpos_offset``."""
+        state = np.empty(mujoco.mj_stateSize(self.model_c, _FULL))
+        mujoco.mj_getState(self.model_c, self.start_data, state, _FULL)
+        return state
+
+    @property
+    def qpos_offset(self) -> int:
+        """Where a full physics state holds its positions (after the time)."""
+        return mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_TIME)
+
     def deepest_contacts(self, data: mujoco.MjData, state: np.ndarray) -> np.ndarray:
         """(4, 2) geom pair of the deepest contact of each class in a state."""
         model = self.model_c
@@ -483,10 +495,9 @@ class Simulator:
         sub = self.substeps_for(ex.rate)
         num_ticks = ex.num_ticks
         nstep = num_ticks * sub
-        nstate = mujoco.mj_stateSize(model, _FULL)
-        state0 = np.empty(nstate)
-        mujoco.mj_getState(model, self.start_data, state0, _FULL)
-        qpos_off = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME)
+        state0 = self.start_state()
+        nstate = state0.size
+        qpos_off = self.qpos_offset
         nthread = (os.cpu_count() or 1) if nthread is None else nthread
         per_candidate = nstep * (nstate + model.nsensordata + model.nu) * 8
         group = int(max(1, min(ex.num_candidates, memory_mb * 2**20 // per_candidate)))

@@ -180,11 +180,9 @@ def rollout_warp(sim, ex, device: str | None = None) -> dict:
     model = sim.model_c
     sub = sim.substeps_for(ex.rate)
     num, ticks = ex.num_candidates, ex.num_ticks
-    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state0 = np.empty(mujoco.mj_stateSize(model, full))
-    mujoco.mj_getState(model, sim.start_data, state0, full)
+    state0 = sim.start_state()
     data0 = mujoco.MjData(model)
-    mujoco.mj_setState(model, data0, state0, full)
+    mujoco.mj_setState(model, data0, state0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     mujoco.mj_forward(model, data0)
     tick_ctrl = sim.tick_controls(ex)
     f32, i32 = np.float32, np.int32
@@ -274,7 +272,7 @@ def rollout_warp(sim, ex, device: str | None = None) -> dict:
         if dev.is_cuda:
             with wp.ScopedCapture() as capture:
                 one_tick()
-            tick.zero_()
+            tick.zero_()  # a capture records the launches, it does not run them: kept explicit
             for _ in range(ticks):
                 wp.capture_launch(capture.graph)
         else:
@@ -307,10 +305,9 @@ def rollout_warp(sim, ex, device: str | None = None) -> dict:
     out["others_qpos"] = np.stack(others, axis=1) if others else np.zeros((num, 0, 7))
     out["first_contact_tick"] = firsts
     pairs = np.full((num, NUM_CLASSES, 2), -1, dtype=np.int64)
-    qpos_off = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME)
     for b, c in zip(*np.nonzero(firsts >= 0), strict=True):
         state = state0.copy()
-        state[qpos_off : qpos_off + nq] = first_q[b, c]
+        state[sim.qpos_offset : sim.qpos_offset + nq] = first_q[b, c]
         pairs[b, c] = sim.deepest_contacts(data0, state)[c]
     out["contact_geoms"] = pairs
     return {"backend": "warp", "wall_time_s": wall, "steps": num * ticks * sub, **out}
