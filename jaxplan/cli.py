@@ -156,6 +156,11 @@ def _plan(args: argparse.Namespace) -> int:
             f"  best seed {result.best}: cost {record['cost']:.3f}, path length {record['path_length']:.3f}, "
             f"grasp {record['grasp']['label']}"
         )
+        if result.fallback:
+            print(
+                f"  (a fallback seed: not converged on the sphere model; verified on the real "
+                f"geometry {result.fallback_clearance * 1e3:g} mm clear of everything it may not touch)"
+            )
     if result.execution_time_s is not None:
         print(
             f"  simulated execution {result.execution_time_s:.2f} s (fastest executable of "

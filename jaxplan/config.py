@@ -137,6 +137,14 @@ class VerificationConfig:
     resolution: float = 0.005
     """Largest motion of any point of the robot (or carried object) between two checked
     samples [m]."""
+    fallback_clearance: float | None = 0.005
+    """When no converged seed gives a plan, the seeds that reach their poses (pose errors within
+    the solver's tolerances) but that the sphere model leaves short of clear are verified
+    instead, on the real geometry with every pair that may not touch at least this far apart
+    [m]: the problem's margin checked exactly where the conservative spheres could not show
+    it (on the random tasks the spheres of such seeds overlap an obstacle by 1-13 mm where the
+    real geometry is 8 mm clear or more). Each round of seeds tries them before the next round
+    (``SeedingConfig.rounds``). None: converged seeds only (the results before it)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -173,6 +181,7 @@ _FLAT: dict[str, tuple[str | None, str]] = {
     **{f.name: ("seeding", f.name) for f in dataclasses.fields(SeedingConfig)},
     "verify_candidates": ("verification", "candidates"),
     "verify_resolution": ("verification", "resolution"),
+    "fallback_clearance": ("verification", "fallback_clearance"),
     "simulate": ("execution", "simulate"),
     "simulate_candidates": ("execution", "candidates"),
     "simulate_all": ("execution", "simulate_all"),
@@ -187,7 +196,7 @@ _SOLVER_LATER = {"stop_fraction": 1.0}
 """``SolverConfig`` fields added after records were written, with the value that a record
 without them means (it is left out of a record that has it, so old trial keys stay)."""
 
-_BEFORE = {"sweep": 0, "rounds": 1, "simulate_all": True}
+_BEFORE = {"sweep": 0, "rounds": 1, "simulate_all": True, "fallback_clearance": None}
 """Flat names added later whose default changed what a plan does: a record without one means
 this value (the runs before it), and one that has it leaves it out at this value."""
 

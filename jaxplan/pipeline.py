@@ -38,6 +38,7 @@ from .planner import (
     pick_candidates,
     place_candidates,
     prepare,
+    reached_poses,
     seed_integer,
 )
 from .progress import Progress, silent
@@ -103,6 +104,14 @@ class Plan:
     lowest_cost: int | None = None
     """What taking the lowest cost would return: the first of the verification candidates
     (cheapest converged seeds) that passes verification (None if none does)."""
+    fallback_seeds: tuple[int, ...] = ()
+    """Seeds verified by the fallback (``VerificationConfig.fallback_clearance``: no converged
+    seed gave a plan): not converged on the sphere model, they reach their poses, and passed
+    verification on the real geometry with every pair that may not touch that far apart;
+    the quickest first (the cheapest alone without simulation). Empty when a converged seed
+    gave the plan or no fallback seed passed."""
+    fallback_clearance: float | None = None
+    """The clearance the fallback seeds were verified at [m] (None: no fallback seed)."""
     place_planning_time_s: float | None = None
     """Two-step: the part of ``planning_time_s`` after the pick plan was chosen: the place
     plan's solve and verification, what a robot that plans the place where its pick stopped
@@ -112,6 +121,11 @@ class Plan:
     @property
     def success(self) -> bool:
         return self.best is not None
+
+    @property
+    def fallback(self) -> bool:
+        """The returned seed is a fallback seed (see ``fallback_seeds``), not a converged one."""
+        return self.best is not None and self.best in self.fallback_seeds
 
     @property
     def best_waypoints(self) -> np.ndarray | None:
@@ -308,23 +322,30 @@ def choose_pick_plan(
 ) -> tuple[int, bool]:
     """Two-step: the seed whose pick plan is executed, chosen as a pick planner on its own
     would: the cheapest converged pick plan that MuJoCo verifies (at most the verification's
-    ``candidates`` are checked), of a grasp not in ``exclude``, and whether one did; else the
-    cheapest pick plan, converged ones first (the plan then fails: no pick plan to execute)."""
+    ``candidates`` are checked), of a grasp not in ``exclude``, and whether one did; when
+    none does, the cheapest pick plan that reaches its pose and verifies at the
+    ``fallback_clearance`` (``VerificationConfig``); else the cheapest pick plan, converged
+    ones first (the plan then fails: no pick plan to execute)."""
     order, converged = by_cost(picks.result.status, picks.result.cost)
     check = p.config.verification
     allowed = ~np.isin(p.grasp_of_seed, list(exclude))
-    for s in order[converged[order] & allowed[order]][: check.candidates]:
-        grasp = p.task.grasps[p.grasp_of_seed[s]]
-        if verify_trajectory(
-            p.task.real,
-            picks.waypoints[s],
-            picks.pick_waypoint,
-            None,
-            grasp,
-            check.resolution,
-            p.config.problem.tilt_limit_deg,
-        ).ok:
-            return int(s), True
+    tiers = [(converged, 0.0)]
+    if check.fallback_clearance is not None:
+        tiers.append((reached_poses(picks, p.config.solver), float(check.fallback_clearance)))
+    for eligible, clearance in tiers:
+        for s in order[eligible[order] & allowed[order]][: check.candidates]:
+            grasp = p.task.grasps[p.grasp_of_seed[s]]
+            if verify_trajectory(
+                p.task.real,
+                picks.waypoints[s],
+                picks.pick_waypoint,
+                None,
+                grasp,
+                check.resolution,
+                p.config.problem.tilt_limit_deg,
+                clearance,
+            ).ok:
+                return int(s), True
     return int(order[0]), False
 
 
@@ -429,6 +450,23 @@ def simulate_in_rounds(
     return done, verdicts, concatenate_executions(parts)
 
 
+def _motion_times(p: Prepared, candidates: Candidates) -> np.ndarray:
+    """(S,) every seed's timed motion [s] (``execution.motion_times``), inf for a diverged one."""
+    run, waypoints = p.config.execution, candidates.waypoints
+    finite = np.all(np.isfinite(waypoints), axis=(1, 2))  # a diverged seed stays out
+    times = motion_times(
+        p.scene.robot,
+        np.where(finite[:, None, None], waypoints, waypoints[:, :1]),
+        mode=p.mode,
+        pick_waypoint=candidates.pick_waypoint,
+        place_waypoint=candidates.place_waypoint,
+        limits=TimingLimits.from_robot(p.scene.robot, run.limit_scale),
+        grasp_speed=run.grasp_speed,
+        dwell_s=run.dwell_s,
+    )
+    return np.where(finite, times, np.inf)
+
+
 def _finish(
     p: Prepared,
     candidates: Candidates,
@@ -439,7 +477,9 @@ def _finish(
     """Verify converged seeds and assemble the Plan: the cheapest verified seed; with
     simulation also the quickest ones (by their timed motion) until the execution's
     ``candidates`` pass, which are simulated quickest first (``simulate_in_rounds``, as wide
-    as the backend runs at once, unless ``simulate_all``). ``verify=False`` (a two-step whose pick
+    as the backend runs at once, unless ``simulate_all``). When none gives a plan, the same
+    for the seeds that reach their poses without converging, verified at the
+    ``fallback_clearance`` (``VerificationConfig``). ``verify=False`` (a two-step whose pick
     plans all failed verification) checks none: the plan fails. ``place_from``: two-step, when
     the place planning began (``Plan.place_planning_time_s``)."""
     fields = candidates.result
@@ -447,74 +487,86 @@ def _finish(
     pick_wp, place_wp = candidates.pick_waypoint, candidates.place_waypoint
     status, cost = np.asarray(fields.status), np.asarray(fields.cost)
     check, run = p.config.verification, p.config.execution
-    limits = TimingLimits.from_robot(p.scene.robot, run.limit_scale)
     verifications: list[Verification | None] = [None] * len(status)
     by_cost_all, converged = by_cost(status, cost)
-    order = [int(s) for s in by_cost_all if converged[s]] if verify else []
+    tiers = [(converged, 0.0, "converged seeds")] if verify else []
+    if verify and check.fallback_clearance is not None:
+        reached = reached_poses(candidates, p.config.solver)
+        label = "seeds that reach their poses, not converged on the spheres,"
+        tiers.append((reached, float(check.fallback_clearance), label))
 
-    def passes(s: int) -> bool:
+    def passes(s: int, clearance: float) -> bool:
         if verifications[s] is None:
             grasp = p.task.grasps[p.grasp_of_seed[s]]
             verifications[s] = verify_trajectory(
                 p.task.real, waypoints[s], pick_wp, place_wp, grasp, check.resolution,
-                p.config.problem.tilt_limit_deg,
+                p.config.problem.tilt_limit_deg, clearance,
             )  # fmt: skip
         return verifications[s].ok
 
-    passed: list[int] = []
-    if order:
-        progress("verify", f"{len(order)} converged seeds in MuJoCo, on the real geometry")
-    if run.simulate and order:
-        # verify the candidates that would run fastest first (the simulation measures time,
-        # and the cheapest plans are often not the quickest: the cost weighs base metres and
-        # arm radians alike); timed for every seed, so the shapes do not depend on how many
-        # converged
-        finite = np.all(np.isfinite(waypoints), axis=(1, 2))  # a diverged seed stays out
-        times = motion_times(
-            p.scene.robot,
-            np.where(finite[:, None, None], waypoints, waypoints[:, :1]),
-            mode=p.mode,
-            pick_waypoint=pick_wp,
-            place_waypoint=place_wp,
-            limits=limits,
-            grasp_speed=run.grasp_speed,
-            dwell_s=run.dwell_s,
-        )
-        times = np.where(finite, times, np.inf)
-        by_time = [int(s) for s in np.argsort(times, kind="stable") if converged[s]]
-        for s in by_time[: check.candidates]:
-            if len(passed) >= run.candidates:
-                break
-            if passes(s):
-                passed.append(s)
-    lowest_cost = next((s for s in order[: check.candidates] if passes(s)), None)
-    if lowest_cost is not None and lowest_cost not in passed:
-        passed.append(lowest_cost)  # simulated too: what taking the lowest cost would give
-    best, verdicts, executions, simulated = lowest_cost, (), None, []
-    candidate_seeds = tuple(passed) if run.simulate else ()
-    planned = time.perf_counter()
-    if run.simulate and passed:
-        width = None if run.simulate_all else parallel_width(run.backend)
-        width = len(passed) if width is None else width
-        progress(
-            "simulate",
-            f"{len(passed)} verified seeds, quickest first, executed in MuJoCo"
-            + ("" if width >= len(passed) else f" {width} at a time until one is executable"),
-        )
-        simulated, checked, executions = simulate_in_rounds(
-            passed,
-            width,
-            lambda seeds: execute_seeds(
-                p.scene, p.task, waypoints, seeds, p.grasp_of_seed, p.mode, pick_wp, place_wp,
-                p.config,
-            ),
-        )  # fmt: skip
-        per_seed: list[Verdict | None] = [None] * len(status)
-        for s, v in zip(simulated, checked, strict=True):
-            per_seed[s] = v
-        verdicts = tuple(per_seed)
-        best = None if (i := fastest_executable(checked)) is None else simulated[i]
-    simulation_time = time.perf_counter() - planned
+    times = None
+    best, lowest_cost, fallback = None, None, ()
+    candidate_seeds: list[int] = []
+    simulated: list[int] = []
+    per_seed: list[Verdict | None] = [None] * len(status)
+    parts: list[Execution] = []
+    simulation_time = 0.0
+    for tier, (eligible, clearance, label) in enumerate(tiers):
+        order = [int(s) for s in by_cost_all if eligible[s]]
+        if not order:
+            continue
+        where = f", {clearance * 1e3:g} mm apart" if clearance > 0.0 else ""
+        progress("verify", f"{len(order)} {label} in MuJoCo, on the real geometry{where}")
+        passed: list[int] = []
+        if run.simulate:
+            # verify the candidates that would run fastest first (the simulation measures
+            # time, and the cheapest plans are often not the quickest: the cost weighs base
+            # metres and arm radians alike); timed for every seed, so the shapes do not depend
+            # on how many converged
+            times = _motion_times(p, candidates) if times is None else times
+            by_time = [int(s) for s in np.argsort(times, kind="stable") if eligible[s]]
+            for s in by_time[: check.candidates]:
+                if len(passed) >= run.candidates:
+                    break
+                if passes(s, clearance):
+                    passed.append(s)
+        cheapest = next((s for s in order[: check.candidates] if passes(s, clearance)), None)
+        if cheapest is not None and cheapest not in passed:
+            passed.append(cheapest)  # simulated too: what taking the lowest cost would give
+        lowest_cost = cheapest if lowest_cost is None else lowest_cost
+        if tier:
+            fallback += tuple(passed)
+        if not run.simulate:
+            best = cheapest
+        elif passed:
+            began = time.perf_counter()
+            candidate_seeds += passed
+            width = None if run.simulate_all else parallel_width(run.backend)
+            width = len(passed) if width is None else width
+            progress(
+                "simulate",
+                f"{len(passed)} verified seeds, quickest first, executed in MuJoCo"
+                + ("" if width >= len(passed) else f" {width} at a time until one is executable"),
+            )
+            done, checked, executions = simulate_in_rounds(
+                passed,
+                width,
+                lambda seeds: execute_seeds(
+                    p.scene, p.task, waypoints, seeds, p.grasp_of_seed, p.mode, pick_wp,
+                    place_wp, p.config,
+                ),
+            )  # fmt: skip
+            for s, v in zip(done, checked, strict=True):
+                per_seed[s] = v
+            simulated += done
+            parts.append(executions)
+            best = None if (i := fastest_executable(checked)) is None else done[i]
+            simulation_time += time.perf_counter() - began
+        if best is not None:
+            break
+    planned = time.perf_counter() - simulation_time
+    verdicts = tuple(per_seed) if parts else ()
+    executions = concatenate_executions(parts) if parts else None
     return Plan(
         mode=p.mode,
         scene=str(p.scene.path),
@@ -535,8 +587,10 @@ def _finish(
         simulation_time_s=simulation_time,
         verdicts=verdicts,
         simulated_seeds=tuple(simulated),
-        candidate_seeds=candidate_seeds,
+        candidate_seeds=tuple(candidate_seeds),
         executions=executions,
         lowest_cost=lowest_cost,
+        fallback_seeds=fallback,
+        fallback_clearance=check.fallback_clearance if fallback else None,
         place_planning_time_s=None if place_from is None else planned - place_from,
     )

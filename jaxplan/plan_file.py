@@ -137,6 +137,8 @@ def plan_record(result, scene, plan_dir: str | os.PathLike, perceived: bool = Fa
         "num_seeds": len(result.status),
         "best_seed": best,
         "lowest_cost_seed": result.lowest_cost,
+        "fallback_seeds": [int(x) for x in result.fallback_seeds],
+        "fallback_clearance_m": result.fallback_clearance,
         "seed_status_counts": {name: statuses.count(name) for name in sorted(set(statuses))},
         "seeds": seeds,
         "perceived": perceived,

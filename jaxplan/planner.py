@@ -247,6 +247,12 @@ def check_arguments(mode: str, num_seeds, config: PlanConfig) -> None:
         raise ConfigurationError(
             f"pick_waypoint must be in 1..{shape.num_waypoints - 1}; got {shape.pick_waypoint}"
         )
+    fallback = config.verification.fallback_clearance
+    if fallback is not None and not (isinstance(fallback, int | float) and fallback >= 0.0):
+        raise ConfigurationError(
+            f"fallback_clearance must be None (converged seeds only) or a distance >= 0 [m]; "
+            f"got {fallback!r}"
+        )
 
 
 def fixed_shapes(task: Task, config: PlanConfig) -> Task:
@@ -550,3 +556,17 @@ def by_cost(status, cost) -> tuple[np.ndarray, np.ndarray]:
     """Every seed, the converged ones first, each group cheapest first; and which converged."""
     converged = np.asarray(status) == Status.CONVERGED
     return np.lexsort((np.asarray(cost), ~converged)), converged
+
+
+def reached_poses(candidates: Candidates, solver: SolverConfig) -> np.ndarray:
+    """(S,) the seeds that did not converge but reach their poses within the solver's
+    tolerances, with finite waypoints: short of clear on the sphere model alone
+    (``VerificationConfig.fallback_clearance`` verifies them on the real geometry)."""
+    result = candidates.result
+    finite = np.all(np.isfinite(candidates.waypoints), axis=(1, 2))
+    return (
+        (np.asarray(result.status) != Status.CONVERGED)
+        & finite
+        & (np.asarray(result.position_error) <= float(solver.position_tolerance))
+        & (np.asarray(result.rotation_error) <= float(solver.rotation_tolerance))
+    )

@@ -5,11 +5,14 @@ poses at the pick and place waypoints (1 mm, 0.01 rad), the joint limits, and ev
 along the waypoints and their straight-line interpolation, sampled so finely that no point of the
 robot or of the carried object moves more than ``resolution`` between two samples. Which
 contacts are intended is the task's ``ContactRules`` (``jaxplan.contacts``), the same rule that
-built the problem.
+built the problem. With ``clearance`` > 0 every pair that may not touch must also be at least
+that far apart (the exact counterpart of the sphere model's margin, for seeds that the
+conservative spheres leave short of it: ``VerificationConfig.fallback_clearance``).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import jax.numpy as jnp
@@ -65,12 +68,17 @@ def samples_for(q_a: np.ndarray, q_b: np.ndarray, resolution: float) -> int:
 
 
 class _Checker:
-    """A task's model resolved once for kinematic checks: ids, masks, one ``MjData``."""
+    """A task's model resolved once for kinematic checks: ids, masks, one ``MjData``. With
+    ``clearance`` > 0 a copy of the model whose geoms report contacts up to that far apart."""
 
-    def __init__(self, task: Task):
+    def __init__(self, task: Task, clearance: float = 0.0):
         scene = task.scene
         model = scene.model
+        if clearance > 0.0:
+            model = copy.deepcopy(model)
+            model.geom_margin[:] = np.maximum(model.geom_margin, clearance)
         self.scene, self.model, self.robot = scene, model, scene.robot
+        self.clearance = float(clearance)
         self.data = mujoco.MjData(model)
         self.adr = self.robot.qpos_addresses(model)
         obj_body = model.body(task.pick_object).id
@@ -138,7 +146,8 @@ class _Checker:
     def worst_disallowed(
         self, allowed_partner: np.ndarray, carrying: bool = False
     ) -> tuple[str, str, float] | None:
-        """The deepest contact of the current state that the rule does not allow. An allowed
+        """The deepest contact of the current state that the rule does not allow (a contact:
+        closer than the checker's ``clearance``, 0: touching). An allowed
         contact of the robot with the object, and while ``carrying`` any allowed contact of the
         object (its supports at lift-off and set-down), is one no deeper than
         ``PENETRATION_TOLERANCE``: a carried object pressed into the table is pushed through
@@ -155,7 +164,7 @@ class _Checker:
         by_robot = robot[g1] | robot[g2]
         shallow = dist >= -PENETRATION_TOLERANCE
         intended &= shallow if carrying else ~by_robot | shallow
-        bad = np.flatnonzero((dist < 0) & involved & ~intended)
+        bad = np.flatnonzero((dist < self.clearance) & involved & ~intended)
         if len(bad) == 0:
             return None
         c = bad[np.argmin(dist[bad])]
@@ -170,12 +179,14 @@ def verify_trajectory(
     grasp: Grasp,
     resolution: float = 0.005,
     tilt_limit_deg: float = 15.0,
+    clearance: float = 0.0,
 ) -> Verification:
     """Check a trajectory (T + 1, 8), start included, with MuJoCo on the real geometry of
     ``task`` (see the module docstring); the carried object's tilt from its start-vertical axis
     stays within ``tilt_limit_deg`` at every sample. ``place_waypoint=None`` checks a pick plan
-    alone (it ends at the pick)."""
-    check = _Checker(task)
+    alone (it ends at the pick). ``clearance`` [m]: how far apart every pair that may not
+    touch must be (0: not touching); a closer one is reported as a contact at its distance."""
+    check = _Checker(task, clearance)
     robot = check.robot
     problems: list[str] = []
     lower, upper = np.asarray(robot.q_lower), np.asarray(robot.q_upper)

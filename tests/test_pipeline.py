@@ -140,7 +140,11 @@ def test_two_step_whose_place_fails_tries_the_pick_plan_of_another_grasp(scene, 
         calls.append(int(preps[0].grasp_of_seed[0]))
         if len(calls) == 1:
             result = out[0].result
-            failed = dataclasses.replace(result, status=jnp.full_like(result.status, 1))
+            failed = dataclasses.replace(  # not converged, nor near its poses
+                result,
+                status=jnp.full_like(result.status, Status.INFEASIBLE),
+                position_error=jnp.full_like(result.position_error, jnp.inf),
+            )
             out[0] = dataclasses.replace(out[0], result=failed)
         return out
 
@@ -149,6 +153,67 @@ def test_two_step_whose_place_fails_tries_the_pick_plan_of_another_grasp(scene, 
     assert len(calls) == 2 and calls[0] != calls[1]
     assert result.success
     assert set(result.grasp.tolist()) == {calls[1]}
+
+
+def _none_converged(candidates):
+    """Candidates whose every seed the sphere model calls infeasible (waypoints kept)."""
+
+    def infeasible(c):
+        failed = jnp.full_like(c.result.status, Status.INFEASIBLE)
+        return dataclasses.replace(c, result=dataclasses.replace(c.result, status=failed))
+
+    return lambda *args, **kwargs: [infeasible(c) for c in candidates(*args, **kwargs)]
+
+
+def test_seeds_short_of_clear_on_the_spheres_are_verified_at_the_fallback_clearance(
+    scene, tmp_path, monkeypatch
+):
+    """No seed converged (the sphere model made to call every seed infeasible, its waypoints
+    kept): without the fallback nothing is verified and the plan fails; with it the seeds that
+    reach their poses are verified on the real geometry at the fallback clearance, and the
+    cheapest that passes is returned as a fallback seed, which MuJoCo checks at that
+    clearance on its own, and the plan file says so; at a clearance nothing keeps (3 cm: the
+    base stands 2 cm above the floor) they are verified and rejected."""
+    monkeypatch.setattr(
+        pipeline, "one_step_candidates", _none_converged(pipeline.one_step_candidates)
+    )
+    config = PlanConfig().replace(simulate=False, rounds=1)
+    off = plan(scene, num_seeds=SEEDS, key=0, config=config.replace(fallback_clearance=None))
+    assert not off.success and not off.verified_seeds and not off.fallback_seeds
+    on = plan(scene, num_seeds=SEEDS, key=0, config=config)
+    clearance = config.verification.fallback_clearance
+    assert on.success and on.fallback and on.fallback_seeds == (on.best,)
+    assert on.fallback_clearance == clearance
+    grasp = on.grasps[on.grasp[on.best]]
+    task = resolve_task(scene)
+    alone = verify_trajectory(task, on.waypoints[on.best], 5, 10, grasp, clearance=clearance)
+    assert alone.ok, alone.problems
+    cheaper = [s for s in range(SEEDS) if on.cost[s] < on.cost[on.best]]
+    assert all(on.verifications[s] is not None and not on.verifications[s].ok for s in cheaper)
+    record = plan_file.plan_record(on, scene, tmp_path)
+    plan_file.validate(record)
+    assert record["fallback_seeds"] == [on.best] and record["fallback_clearance_m"] == clearance
+    far = plan(scene, num_seeds=SEEDS, key=0, config=config.replace(fallback_clearance=0.03))
+    assert not far.success and far.verified_seeds
+    assert all(not far.verifications[s].ok for s in far.verified_seeds)
+
+
+def test_two_step_falls_back_to_a_pick_plan_verified_at_the_clearance(scene, monkeypatch):
+    """Two-step: no pick plan converged (made so): the pick plan chosen is one that reaches its
+    pose and that MuJoCo verifies on its own at the fallback clearance; without the fallback
+    there is none."""
+    config = PlanConfig()
+    p = planner.prepare(scene, "two-step", SEEDS, 0, config)
+    first = _none_converged(planner.pick_candidates)([p])[0]
+    chosen, ok = pipeline.choose_pick_plan(p, first)
+    grasp = p.task.grasps[p.grasp_of_seed[chosen]]
+    T2 = config.problem.two_step_waypoints
+    clearance = config.verification.fallback_clearance
+    task = resolve_task(scene)
+    assert ok and verify_trajectory(task, first.waypoints[chosen], T2, None, grasp,
+                                    clearance=clearance).ok  # fmt: skip
+    off = dataclasses.replace(p, config=config.replace(fallback_clearance=None))
+    assert not pipeline.choose_pick_plan(off, first)[1]
 
 
 def test_select_equals_stacking_one_problem_per_seed(scene):

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import jaxplan
+import jaxplan.kinematics
 from jaxplan.verify import (
     PENETRATION_TOLERANCE,
     rotation_angle,
@@ -177,3 +178,63 @@ def test_the_carried_object_set_back_down_after_lift_off_is_rejected(task, scene
     assert not report.ok
     contact = report.worst_contact
     assert task.pick_object in contact[:2] and task.pick_support in contact[:2]
+
+
+def _robot_clearance(task, scene, q) -> tuple[float, str]:
+    """The oracle: the smallest distance of a robot geom to a geom outside the robot that MuJoCo
+    collides it with (contype/conaffinity), by ``mj_geomDistance`` at ``q`` [m], and that geom."""
+    import mujoco
+
+    model = scene.model
+    data = mujoco.MjData(model)
+    data.qpos[:] = scene.qpos_start
+    data.qpos[scene.robot.qpos_addresses(model)] = np.asarray(
+        jaxplan.kinematics.joint_values(scene.robot, q)
+    )
+    mujoco.mj_kinematics(model, data)
+    robot_bodies = [model.body(n).id for n in scene.robot.body_names]
+    robot = np.isin(model.geom_bodyid, robot_bodies)
+    best = (np.inf, "")
+    for g in np.flatnonzero(robot):
+        for h in np.flatnonzero(~robot):
+            if not (model.geom_contype[g] & model.geom_conaffinity[h]
+                    or model.geom_contype[h] & model.geom_conaffinity[g]):  # fmt: skip
+                continue
+            d = mujoco.mj_geomDistance(model, data, int(g), int(h), 0.5, None)
+            if d < best[0]:
+                best = (d, model.geom(h).name)
+    return best
+
+
+def test_a_clearance_is_checked_on_the_real_geometry(task, scene):
+    """``verify_trajectory(clearance=c)``: the robot driven straight towards the furniture
+    (a base translation: its own links keep their distances) until the oracle
+    (``mj_geomDistance`` of every robot geom against everything else) puts it 4 mm from the
+    nearest geom: checked at 2 mm it passes, at 6 mm it fails naming that geom, no closer than
+    the oracle's distance (its first sample closer than 6 mm)."""
+    grasp = task.grasps[0]
+    q0 = np.asarray(scene.q_start, float)
+    direction = np.zeros(8)
+    direction[0] = 1.0
+    standing = verify_trajectory(task, np.stack([q0, q0]), 1, None, grasp, clearance=0.006)
+    assert not any("contact" in p for p in standing.problems), standing.problems  # no self pair
+    lo, hi = 0.0, 0.5  # base x travel: clear at lo, into the table at hi
+    assert _robot_clearance(task, scene, q0 + hi * direction)[0] < 0.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (
+            (mid, hi)
+            if _robot_clearance(task, scene, q0 + mid * direction)[0] > 0.004
+            else (lo, mid)
+        )
+    end = q0 + lo * direction
+    gap, nearest = _robot_clearance(task, scene, end)
+    assert gap == pytest.approx(0.004, abs=1e-5)
+    waypoints = np.linspace(q0, end, 4)
+    contacts = lambda report: [p for p in report.problems if "contact" in p]  # noqa: E731
+    for clearance in (0.0, 0.002):
+        report = verify_trajectory(task, waypoints, 3, None, grasp, clearance=clearance)
+        assert not contacts(report), report.problems
+    report = verify_trajectory(task, waypoints, 3, None, grasp, clearance=0.006)
+    assert contacts(report) and nearest in report.worst_contact[:2], report.problems
+    assert gap - 1e-6 <= report.worst_contact[2] < 0.006
