@@ -295,17 +295,22 @@ def _bounded_spline_one(
         return ~fixed & near_bad & ((m < m_lo) | (m > m_hi))
 
     def clamp(state):
-        fixed, value, m = state
-        new = to_clamp(fixed, m)
+        fixed, value, m, new = state
         value = jnp.where(new, jnp.clip(m, m_lo, m_hi), value)
         fixed = fixed | new
-        return fixed, value, _c2_tangents(y, fixed, value)
+        m = _c2_tangents(y, fixed, value)
+        return fixed, value, m, to_clamp(fixed, m)
 
     # A segment whose two tangents keep their bounds stays in the range (the hull argument), so
     # each round clamps at least one more knot of every joint that still leaves the range, and a
-    # joint whose knots are all clamped keeps it: at most K + 1 rounds (NaN clamps nothing).
-    state = (fixed, value, _c2_tangents(y, fixed, value))
-    _, _, m = jax.lax.while_loop(lambda st: jnp.any(to_clamp(st[0], st[2])), clamp, state)
+    # joint whose knots are all clamped keeps it: at most K + 1 rounds (NaN clamps nothing). The
+    # knots to clamp are computed once per round and carried: the loop's condition reads them
+    # (recomputed there, a comparison on the edge of a bound could come out otherwise than in
+    # the round, and a batched loop then ran forever without clamping), so every round that
+    # runs fixes at least one more knot.
+    m = _c2_tangents(y, fixed, value)
+    state = (fixed, value, m, to_clamp(fixed, m))
+    _, _, m, _ = jax.lax.while_loop(lambda st: jnp.any(st[3]), clamp, state)
     return _hermite(y, m)
 
 

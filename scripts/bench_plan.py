@@ -116,7 +116,7 @@ def cold_run(mode: str, seeds: int, cache: str | None) -> dict:
 def task_success(mode: str, tasks: int, seeds: int, batch: int) -> dict:
     base = jaxplan.default_scene()
     scenes = [random_scene(i, base) for i in range(tasks)]
-    outcomes, times, lengths = [], [], []
+    outcomes, times, lengths, fallbacks = [], [], [], []
     for first in range(0, tasks, batch):
         chunk = scenes[first : first + batch]
         start = time.perf_counter()
@@ -124,6 +124,7 @@ def task_success(mode: str, tasks: int, seeds: int, batch: int) -> dict:
         times.append((time.perf_counter() - start) / len(chunk))
         outcomes += [p.success for p in plans]
         lengths += [float(p.path_length()) if p.success else None for p in plans]
+        fallbacks += [int(p.fallback) for p in plans]
         print(f"  {mode} tasks {first}-{first + len(chunk) - 1}: {sum(outcomes)}/{len(outcomes)}")
     return {
         "mode": mode,
@@ -133,6 +134,7 @@ def task_success(mode: str, tasks: int, seeds: int, batch: int) -> dict:
         "success_rate": sum(outcomes) / len(outcomes),
         "successes": [int(s) for s in outcomes],
         "path_lengths": lengths,
+        "fallbacks": fallbacks,
         "time_per_task_s": {"median": statistics.median(times), "per_call": times},
         "note": "the first call compiles; later calls of the same batch size do not",
     }

@@ -3,8 +3,13 @@ limits, durations against toppra's time-optimal parameterisation of the same pat
 1 kHz, the 100 Hz samples, batching, the grasp-speed bound and input errors."""
 
 import dataclasses
+import json
 import logging
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -616,3 +621,43 @@ def test_path_knots_keep_the_waypoints_and_lie_on_the_segments():
 def test_path_knots_rejects_a_bad_count(bad):
     with pytest.raises(jaxplan.ConfigurationError, match="knots_per_segment must be an integer"):
         timing.path_knots(np.zeros((3, 8)), bad)
+
+
+WILD_PATH = [
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.5700000524520874, 0.0],
+    [-1.9262588024139404, -6.1294684410095215, 6.549935340881348, 0.0, 0.0, -2.0899999141693115, -1.9199999570846558, 3.669999837875366],
+    [-3.8566105365753174, -12.271320343017578, 13.112858772277832, 0.0, 0.0, 3.8399999141693115, -1.9199999570846558, 3.669999837875366],
+    [-5.79509973526001, -18.437705993652344, 19.702922821044922, 0.0, 0.0, -2.0899999141693115, -1.9199999570846558, 3.669999837875366],
+    [4.358652114868164, -24.641225814819336, 20.444644927978516, 0.0, 0.0, 3.8399999141693115, -1.9199999570846558, 3.669999837875366],
+    [3.4600088596343994, -4.995558261871338, 32.44192123413086, 0.6899999976158142, -2.619999885559082, -2.0899999141693115, 1.2199997901916504, 3.669999837875366],
+    [2.1005873680114746, 1.1542562246322632, -0.558342456817627, 0.6899999976158142, -2.619999885559082, 3.8399999141693115, 1.21999990940094, 3.669999837875366],
+    [0.8385681509971619, -1.3915188312530518, -5.2375664710998535, 0.5391601920127869, -2.619999885559082, -2.0899999141693115, 1.21999990940094, -1.9199999570846558],
+    [0.17456375062465668, -0.2663617432117462, -3.5088021755218506, 0.4930014908313751, -1.4647084474563599, 3.8399999141693115, 1.21999990940094, -1.9199999570846558],
+    [7.36826753616333, -11.12472152709961, 23.082042694091797, 0.550273597240448, 0.0, -2.0899999141693115, 1.21999990940094, 3.669999837875366],
+    [3.4871273040771484, 1.0650023221969604, 1.9315853118896484, 0.5574209690093994, 0.0, -1.8265876770019531, 1.21999990940094, 3.669999837875366],
+]  # fmt: skip
+"""A diverged seed of a random task (``random_scene(2)``, the second round's seeds): the base
+25 m away and back, the arm's joints on their limits from knot to knot."""
+
+
+def test_a_wild_path_on_its_limits_is_timed_in_finite_time():
+    """The range repair's loop on a path whose knots sit on the joint limits: before the loop
+    carried its knots to clamp, a comparison on the edge of a bound came out otherwise in the
+    loop's condition than in its round, and timing this path (as the pipeline times every
+    seed to rank them) never returned. Timed in a child process, so a hang fails the test."""
+    code = (
+        "import json, sys, numpy as np, jaxplan\n"
+        "from jaxplan import execution\n"
+        "w = np.array(json.loads(sys.stdin.read()))[None]\n"
+        "t = execution.motion_times(jaxplan.default_scene().robot, w, mode='one-step',\n"
+        "                           pick_waypoint=5, place_waypoint=10)\n"
+        "print('duration', float(t[0]))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
+    proc = subprocess.run(
+        [sys.executable, "-c", code], input=json.dumps(WILD_PATH), capture_output=True,
+        text=True, timeout=300, env=env,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    duration = float(proc.stdout.split("duration")[-1])
+    assert np.isfinite(duration) and duration > 0.0
