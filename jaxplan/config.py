@@ -128,7 +128,8 @@ class SeedingConfig:
 
 @dataclasses.dataclass(frozen=True)
 class VerificationConfig:
-    """MuJoCo's check of converged seeds on the real geometry (``jaxplan.verify``)."""
+    """MuJoCo's check of converged seeds (and of the fallback's) on the real geometry
+    (``jaxplan.verify``)."""
 
     candidates: int = 16
     """Converged seeds checked: the cheapest, at most this many, until one passes; with

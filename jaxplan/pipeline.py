@@ -11,7 +11,10 @@ compiled call); MuJoCo's collision detection on the real geometry checks them
 are timed (``jaxplan.execution``) and executed in MuJoCo with a real grasp
 (``jaxplan.rollout``), quickest first and as many at a time as the backend runs side by side,
 until one is executable (``simulate_in_rounds``), and the fastest executable one is returned;
-without it, the cheapest verified seed.
+without it, the cheapest verified seed. When no converged seed gives a plan, the seeds that
+reach their poses but that the conservative spheres leave short of clear get the same
+treatment, verified with every pair that may not touch ``VerificationConfig.fallback_clearance``
+apart on the real geometry (``Plan.fallback``).
 """
 
 from __future__ import annotations
