@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -35,6 +36,13 @@ def git_revision() -> str:
     return rev + ("-dirty" if dirty else "")
 
 
+@functools.cache
+def started_revision() -> str:
+    """``git_revision()`` when this process first asked (``jaxplan.results`` asks on import):
+    the code a long run executes, not the checkout's state when it writes its results."""
+    return git_revision()
+
+
 def portable_path(text: str) -> str:
     """A path as it may be recorded in a result: relative to the working directory when inside
     it, else only its file name (a machine's absolute paths mean nothing elsewhere)."""
@@ -48,13 +56,14 @@ def portable_path(text: str) -> str:
 
 
 def run_metadata() -> dict[str, Any]:
-    """Revision, package versions, device and command line of this process."""
+    """Revision (as this process started: ``started_revision``), package versions, device and
+    command line of this process."""
     import jax
     import mujoco
 
     devices = jax.devices()
     return {
-        "jaxplan_revision": git_revision(),
+        "jaxplan_revision": started_revision(),
         "jax_version": jax.__version__,
         "mujoco_version": mujoco.__version__,
         "python_version": platform.python_version(),
@@ -123,3 +132,6 @@ def write_json_atomic(path: str | Path, payload: Any) -> Path:
         handle.flush()
         os.fsync(handle.fileno())
     return path
+
+
+started_revision()  # now, before a long run may see the checkout change

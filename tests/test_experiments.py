@@ -372,3 +372,13 @@ def test_paper_experiment_with_the_real_perception(tmp_path):
 def test_bad_paper_arguments(tmp_path, kwargs, message):
     with pytest.raises(ConfigurationError, match=message):
         paper(tmp_path / "bad", FakePlanner(), perceiver=FakePerceiver(), **kwargs)
+
+
+def test_results_record_the_revision_the_process_started_with(monkeypatch):
+    """A long run records the code it executes: the checkout's revision when the process
+    started, even when the checkout moves on (a commit, an edit) before the run writes."""
+    from jaxplan import results
+
+    at_start = results.started_revision()
+    monkeypatch.setattr(results, "git_revision", lambda: "moved-on")
+    assert results.run_metadata()["jaxplan_revision"] == at_start != "moved-on"
