@@ -143,8 +143,7 @@ class VerificationConfig:
     the solver's tolerances) but that the sphere model leaves short of clear are verified
     instead, on the real geometry with every pair that may not touch at least this far apart
     [m]: the problem's margin checked exactly where the conservative spheres could not show
-    it (on the random tasks the spheres of such seeds overlap an obstacle by 1-13 mm where the
-    real geometry is 8 mm clear or more). Each round of seeds tries them before the next round
+    it. Each round of seeds tries them before the next round
     (``SeedingConfig.rounds``). None: converged seeds only (the results before it)."""
 
 
