@@ -329,13 +329,10 @@ def choose_pick_plan(
     none does, the cheapest pick plan that reaches its pose and verifies at the
     ``fallback_clearance`` (``VerificationConfig``); else the cheapest pick plan, converged
     ones first (the plan then fails: no pick plan to execute)."""
-    order, converged = by_cost(picks.result.status, picks.result.cost)
+    order, _ = by_cost(picks.result.status, picks.result.cost)
     check = p.config.verification
     allowed = ~np.isin(p.grasp_of_seed, list(exclude))
-    tiers = [(converged, 0.0)]
-    if check.fallback_clearance is not None:
-        tiers.append((reached_poses(picks, p.config.solver), float(check.fallback_clearance)))
-    for eligible, clearance in tiers:
+    for eligible, clearance in verification_tiers(picks, p.config):
         for s in order[eligible[order] & allowed[order]][: check.candidates]:
             grasp = p.task.grasps[p.grasp_of_seed[s]]
             if verify_trajectory(
@@ -350,6 +347,19 @@ def choose_pick_plan(
             ).ok:
                 return int(s), True
     return int(order[0]), False
+
+
+def verification_tiers(
+    candidates: Candidates, config: PlanConfig
+) -> list[tuple[np.ndarray, float]]:
+    """The seeds verified, in turn, each with the clearance they are verified at [m]: the
+    converged ones (0: not touching), then, unless ``fallback_clearance`` is None, the fallback
+    (``planner.reached_poses``) at that clearance."""
+    tiers = [(np.asarray(candidates.result.status) == Status.CONVERGED, 0.0)]
+    clearance = config.verification.fallback_clearance
+    if clearance is not None:
+        tiers.append((reached_poses(candidates, config.solver), float(clearance)))
+    return tiers
 
 
 def simulated_tolerances(config: PlanConfig) -> Tolerances:
@@ -491,12 +501,8 @@ def _finish(
     status, cost = np.asarray(fields.status), np.asarray(fields.cost)
     check, run = p.config.verification, p.config.execution
     verifications: list[Verification | None] = [None] * len(status)
-    by_cost_all, converged = by_cost(status, cost)
-    tiers = [(converged, 0.0, "converged seeds")] if verify else []
-    if verify and check.fallback_clearance is not None:
-        reached = reached_poses(candidates, p.config.solver)
-        label = "seeds that reach their poses, not converged on the spheres,"
-        tiers.append((reached, float(check.fallback_clearance), label))
+    by_cost_all, _ = by_cost(status, cost)
+    tiers = verification_tiers(candidates, p.config) if verify else []
 
     def passes(s: int, clearance: float) -> bool:
         if verifications[s] is None:
@@ -514,12 +520,17 @@ def _finish(
     per_seed: list[Verdict | None] = [None] * len(status)
     parts: list[Execution] = []
     simulation_time = 0.0
-    for tier, (eligible, clearance, label) in enumerate(tiers):
+    for tier, (eligible, clearance) in enumerate(tiers):
         order = [int(s) for s in by_cost_all if eligible[s]]
         if not order:
             continue
+        which = (
+            "seeds that reach their poses, not converged on the spheres,"
+            if tier
+            else ("converged seeds")
+        )
         where = f", {clearance * 1e3:g} mm apart" if clearance > 0.0 else ""
-        progress("verify", f"{len(order)} {label} in MuJoCo, on the real geometry{where}")
+        progress("verify", f"{len(order)} {which} in MuJoCo, on the real geometry{where}")
         passed: list[int] = []
         if run.simulate:
             # verify the candidates that would run fastest first (the simulation measures

@@ -77,6 +77,7 @@ class _Checker:
         if clearance > 0.0:
             model = copy.deepcopy(model)
             model.geom_margin[:] = np.maximum(model.geom_margin, clearance)
+            model.pair_margin[:] = np.maximum(model.pair_margin, clearance)  # explicit <pair>s
         self.scene, self.model, self.robot = scene, model, scene.robot
         self.clearance = float(clearance)
         self.data = mujoco.MjData(model)
