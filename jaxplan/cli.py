@@ -167,6 +167,8 @@ def _plan(args: argparse.Namespace) -> int:
             f"{len(result.candidate_seeds)} candidates, {len(result.simulated_seeds)} simulated "
             f"quickest first; lowest-cost seed {result.lowest_cost})"
         )
+        if result.spline == "monotone":
+            print("  (timed on the shape-preserving spline: no candidate executed on the C2 one)")
     print(f"  planning time {result.planning_time_s:.2f} s -> {path}")
     if result.task_time_s is not None:
         place = result.place_planning_time_s

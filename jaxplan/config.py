@@ -174,6 +174,12 @@ class ExecutionConfig:
     """Two-step: standing time at the pick while the gripper closes [s]."""
     limit_scale: float = 1.0
     """The timing's velocity and acceleration limits: the robot's planner limits times this."""
+    monotone_retry: bool = True
+    """When a round of simulated candidates holds no executable one, execute the same seeds
+    again on the shape-preserving spline (``execution.build_executions``' ``monotone``: no
+    joint overshoots a waypoint), whose path keeps closer to the verified straight segments
+    where a short one meets a long one; the C2 spline, smoother and quicker, stays the first
+    choice. False: the C2 spline only (the plans before)."""
 
 
 _FLAT: dict[str, tuple[str | None, str]] = {
@@ -189,6 +195,7 @@ _FLAT: dict[str, tuple[str | None, str]] = {
     "grasp_speed": ("execution", "grasp_speed"),
     "dwell_s": ("execution", "dwell_s"),
     "limit_scale": ("execution", "limit_scale"),
+    "monotone_retry": ("execution", "monotone_retry"),
     "solver": (None, "solver"),
 }
 """Flat setting name -> (layer, field); ``solver`` is a field of ``PlanConfig`` itself."""
@@ -196,7 +203,13 @@ _SOLVER_LATER = {"stop_fraction": 1.0}
 """``SolverConfig`` fields added after records were written, with the value that a record
 without them means (it is left out of a record that has it, so old trial keys stay)."""
 
-_BEFORE = {"sweep": 0, "rounds": 1, "simulate_all": True, "fallback_clearance": None}
+_BEFORE = {
+    "sweep": 0,
+    "rounds": 1,
+    "simulate_all": True,
+    "fallback_clearance": None,
+    "monotone_retry": False,
+}
 """Flat names added later whose default changed what a plan does: a record without one means
 this value (the runs before it), and one that has it leaves it out at this value."""
 

@@ -95,6 +95,9 @@ class Execution:
     """Duration of the planned motion, dwell included, gripper opening not [s]."""
     ok: Bool[Array, " B"]
     """Whether the timing succeeded (finite durations)."""
+    monotone: Bool[Array, " B"]
+    """Whether the path is the shape-preserving spline (``build_executions``' ``monotone``)
+    rather than the C2 one."""
 
     @property
     def num_candidates(self) -> int:
@@ -158,6 +161,18 @@ def concatenate_executions(parts: Sequence[Execution]) -> Execution:
     return jax.tree_util.tree_map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *padded)
 
 
+def _monotone(monotone, waypoints) -> np.ndarray:
+    """``monotone`` as a bool array, one per candidate or shared; a clear error otherwise."""
+    value = np.asarray(monotone)
+    batch = np.shape(waypoints)[:-2]
+    if value.dtype != np.bool_ or value.shape not in ((), tuple(batch)):
+        raise ConfigurationError(
+            f"monotone must be True, False or one bool per candidate {tuple(batch)}; "
+            f"got {monotone!r}"
+        )
+    return value
+
+
 def _knot_times(timed, points_per_segment: int, knots_per_segment: int = 1) -> np.ndarray:
     """(B, K + 1) time at which each candidate's reference passes each waypoint."""
     return np.asarray(timed.t)[:, :: points_per_segment * knots_per_segment]
@@ -183,7 +198,7 @@ class _Timing:
 
 def _time(
     robot, waypoints, mode, pick_waypoint, place_waypoint, limits, grasp_speed, dwell_s,
-    points_per_segment, knots_per_segment,
+    points_per_segment, knots_per_segment, monotone,
 ) -> tuple[np.ndarray, _Timing]:  # fmt: skip
     """Checked (B, K + 1, 8) waypoints and their timed motion (``build_executions``' modes)."""
     choose("mode", mode, MODES)
@@ -218,6 +233,7 @@ def _time(
             limits=limits,
             grasp_index=p * kps,
             grasp_speed=grasp_speed,
+            monotone=monotone,
             points_per_segment=n,
         )
         knots = _knot_times(timed, n, kps)
@@ -231,8 +247,12 @@ def _time(
             dwell=np.zeros(batch),
             timed=timed,
         )
-    first = _time_parameterize(robot, path[:, : p * kps + 1], limits=limits, points_per_segment=n)
-    second = _time_parameterize(robot, path[:, p * kps :], limits=limits, points_per_segment=n)
+    first = _time_parameterize(
+        robot, path[:, : p * kps + 1], limits=limits, monotone=monotone, points_per_segment=n
+    )
+    second = _time_parameterize(
+        robot, path[:, p * kps :], limits=limits, monotone=monotone, points_per_segment=n
+    )
     d1, d2 = np.asarray(first.duration), np.asarray(second.duration)
     dwell = np.full(batch, float(dwell_s))
     k2 = _knot_times(second, n, kps)
@@ -260,13 +280,14 @@ def motion_times(
     dwell_s: float = CLOSE_TIME_S,
     points_per_segment: int = 100,
     knots_per_segment: int = PATH_KNOTS_PER_SEGMENT,
+    monotone: bool | np.ndarray = False,
 ) -> np.ndarray:
     """(B,) duration of each candidate's timed motion, as ``build_executions`` times it (dwell
     included, gripper opening not; inf where the timing fails), without sampling the ticks:
     cheap enough to rank thousands of candidates by how fast they would run."""
     _, timing = _time(
         robot, waypoints, mode, pick_waypoint, place_waypoint, limits, grasp_speed, dwell_s,
-        points_per_segment, knots_per_segment,
+        points_per_segment, knots_per_segment, _monotone(monotone, waypoints),
     )  # fmt: skip
     return np.where(timing.ok & np.isfinite(timing.motion), timing.motion, np.inf)
 
@@ -288,6 +309,7 @@ def build_executions(
     num_ticks: int | None = None,
     points_per_segment: int = 100,
     knots_per_segment: int = PATH_KNOTS_PER_SEGMENT,
+    monotone: bool | np.ndarray = False,
 ) -> Execution:
     """Time planned waypoints (batched, start included) and lay out the controller's ticks.
 
@@ -310,15 +332,19 @@ def build_executions(
         points_per_segment: the timing's grid resolution (intervals per planned segment).
         knots_per_segment: spline knots per planned segment (``jaxplan.timing.path_knots``):
             1 is the spline through the waypoints alone; 2 adds the segments' midpoints.
+        monotone: per candidate or shared: the shape-preserving spline, every joint between its
+            values at the two knots of each segment (``jaxplan.timing.segment_ranges``), instead
+            of the C2 one, which can swing off a short segment beside a long one.
     """
     for name, value in (("open_s", open_s), ("settle_s", settle_s)):
         if not value >= 0:
             raise ConfigurationError(f"{name} must be >= 0 s; got {value}")
     if not rate > 0:
         raise ConfigurationError(f"rate must be positive [Hz]; got {rate}")
+    monotone = _monotone(monotone, waypoints)
     w, timing = _time(
         robot, waypoints, mode, pick_waypoint, place_waypoint, limits, grasp_speed, dwell_s,
-        points_per_segment, knots_per_segment,
+        points_per_segment, knots_per_segment, monotone,
     )  # fmt: skip
     batch, p = w.shape[0], pick_waypoint
     finite = timing.ok & np.isfinite(timing.motion)
@@ -373,6 +399,7 @@ def build_executions(
         palm_pick_rot=np.array(rot),
         motion_time=motion,
         ok=finite,
+        monotone=np.broadcast_to(monotone, (batch,)).copy(),
     )
 
 

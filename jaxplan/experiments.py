@@ -307,6 +307,7 @@ def plan_measurements(
         "converged_seeds": int(np.sum(status == int(Status.CONVERGED))),
         "best_seed": None if plan.best is None else int(plan.best),
         "fallback": bool(getattr(plan, "fallback", False)),
+        "spline": getattr(plan, "spline", None),
         "wall_time_s": None if wall_time_s is None else float(wall_time_s),
         "waypoints": None if waypoints is None else np.asarray(waypoints).tolist(),
     }

@@ -180,6 +180,16 @@ class Plan:
             return None
         return self.executions[self.simulated_seeds.index(self.best)]
 
+    @property
+    def spline(self) -> str | None:
+        """The path of the returned seed's execution: ``natural`` (the C2 spline) or
+        ``monotone`` (the shape-preserving one, ``ExecutionConfig.monotone_retry``); None if
+        it was not simulated."""
+        executed = self.best_execution
+        if executed is None:
+            return None
+        return "monotone" if bool(np.asarray(executed.monotone)[0]) else "natural"
+
 
 def plan_many(
     scenes: list[Scene],
@@ -381,6 +391,7 @@ def execute_seeds(
     config: PlanConfig,
     *,
     check_all: bool = False,
+    monotone: bool = False,
 ) -> tuple[list[Verdict], Execution]:
     """Time, simulate and judge the seeds ``seeds`` of ``waypoints`` (S, T + 1, 8) as ``plan()``
     does (``config.execution``: grasp speed, dwell, limits, backend), one verdict per listed
@@ -388,7 +399,7 @@ def execute_seeds(
     on the real geometry (``verify.verify_execution``): the executable candidates, fastest
     first, until one passes (``check_all``: every one); one that fails is not executable (the
     reason says why). The simulation watches the simulated robot; this watches the commanded
-    one."""
+    one. ``monotone``: timed on the shape-preserving spline (``execution.build_executions``)."""
     run, check = config.execution, config.verification
     grasps = [task.grasps[grasp_of_seed[s]] for s in seeds]
     evaluation = evaluate(
@@ -407,6 +418,7 @@ def execute_seeds(
         backend=run.backend,
         contacts=task.real.contacts,
         tolerances=simulated_tolerances(config),
+        monotone=monotone,
     )
     verdicts = list(evaluation.verdicts)
     ex = evaluation.executions
@@ -434,6 +446,27 @@ def execute_seeds(
                 verdicts[i], executable=False, reasons=verdicts[i].reasons + report.problems[:3]
             )
     return verdicts, ex
+
+
+def execute_round(
+    execute: Callable[..., tuple[list[Verdict], Execution]],
+    seeds: list[int],
+    retry: bool,
+    progress: Progress = silent,
+) -> tuple[list[Verdict], Execution]:
+    """One round of candidates: ``execute(seeds, monotone=False)`` (``execute_seeds`` on the C2
+    spline); when none is executable and ``retry`` (``ExecutionConfig.monotone_retry``), the
+    same seeds again on the shape-preserving spline, whose verdicts and executions are returned
+    if one of them is executable (else the first ones). A round that holds an executable
+    candidate is the same as without the retry."""
+    verdicts, executions = execute(seeds, monotone=False)
+    if not retry or any(v.executable for v in verdicts):
+        return verdicts, executions
+    progress("simulate", f"none of {len(seeds)} executable: again on the shape-preserving spline")
+    again, again_executions = execute(seeds, monotone=True)
+    if any(v.executable for v in again):
+        return again, again_executions
+    return verdicts, executions
 
 
 def simulate_in_rounds(
@@ -562,14 +595,18 @@ def _finish(
                 f"{len(passed)} verified seeds, quickest first, executed in MuJoCo"
                 + ("" if width >= len(passed) else f" {width} at a time until one is executable"),
             )
+
+            def execute(seeds: list[int], monotone: bool) -> tuple[list[Verdict], Execution]:
+                return execute_seeds(
+                    p.scene, p.task, waypoints, seeds, p.grasp_of_seed, p.mode, pick_wp,
+                    place_wp, p.config, monotone=monotone,
+                )  # fmt: skip
+
             done, checked, executions = simulate_in_rounds(
                 passed,
                 width,
-                lambda seeds: execute_seeds(
-                    p.scene, p.task, waypoints, seeds, p.grasp_of_seed, p.mode, pick_wp,
-                    place_wp, p.config,
-                ),
-            )  # fmt: skip
+                lambda seeds: execute_round(execute, seeds, run.monotone_retry, progress),
+            )
             for s, v in zip(done, checked, strict=True):
                 per_seed[s] = v
             simulated += done

@@ -85,6 +85,7 @@ def trajectory_record(result) -> dict | None:
         "q": q.tolist(),
         "qd": qd.tolist(),
         "qdd": qdd.tolist(),
+        "spline": "monotone" if bool(np.asarray(ex.monotone)[0]) else "natural",
         "gripper": [{"t": float(t[k]), GRIPPER_JOINT: float(gripper[k])} for k in changes],
     }
 

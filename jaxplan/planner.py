@@ -253,6 +253,9 @@ def check_arguments(mode: str, num_seeds, config: PlanConfig) -> None:
             f"fallback_clearance must be None (converged seeds only) or a distance >= 0 [m]; "
             f"got {fallback!r}"
         )
+    retry = config.execution.monotone_retry
+    if not isinstance(retry, bool | np.bool_):
+        raise ConfigurationError(f"monotone_retry must be True or False; got {retry!r}")
 
 
 def fixed_shapes(task: Task, config: PlanConfig) -> Task:

@@ -970,10 +970,11 @@ def evaluate(
     tolerances: Tolerances | None = None,
     nthread: int | None = None,
     contacts: ContactRules | None = None,
+    monotone: bool | np.ndarray = False,
 ) -> Evaluation:
     """Time-parameterise planned waypoints (B, K + 1, 8), simulate every candidate and pick the
-    fastest executable one (what ``plan()`` needs; see ``build_executions`` for the arguments;
-    ``contacts``: the task's contact rule, default the scene's own)."""
+    fastest executable one (what ``plan()`` needs; see ``build_executions`` for the arguments,
+    ``monotone`` among them; ``contacts``: the task's contact rule, default the scene's own)."""
     sim = scene if isinstance(scene, Simulator) else simulator(scene, contacts)
     ex = build_executions(
         sim.scene.robot,
@@ -985,6 +986,7 @@ def evaluate(
         grasp_speed=grasp_speed,
         dwell_s=dwell_s,
         palm_pick_pose=palm_pick_pose,
+        monotone=monotone,
     )
     summary = run(sim, ex, backend, nthread=nthread)
     verdicts = judge(sim, ex, summary, tolerances)

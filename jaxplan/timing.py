@@ -211,18 +211,35 @@ def _spline_one(waypoints: Array) -> Array:
 def _tangent_bounds(y: Array, lower: Array, upper: Array) -> tuple[Array, Array]:
     """Range (K + 1, N) of knot tangents dq/ds that keep the Bernstein control points next to
     each knot, ``y_k - m_k / 3`` (segment k - 1) and ``y_k + m_k / 3`` (segment k), within
-    [lower, upper]; it always holds 0 (a knot outside the range gets a zero tangent)."""
-    knot = jnp.arange(y.shape[0])[:, None]
-    has_next, has_prev = knot < y.shape[0] - 1, knot > 0
-    m_lo = jnp.maximum(
-        jnp.where(has_next, 3.0 * (lower - y), -jnp.inf),
-        jnp.where(has_prev, 3.0 * (y - upper), -jnp.inf),
-    )
-    m_hi = jnp.minimum(
-        jnp.where(has_next, 3.0 * (upper - y), jnp.inf),
-        jnp.where(has_prev, 3.0 * (y - lower), jnp.inf),
-    )
+    each segment's range [lower, upper] ((K, N), or (N,) for all segments alike); it always
+    holds 0 (a knot outside the range gets a zero tangent)."""
+    lo = jnp.broadcast_to(lower, (y.shape[0] - 1, y.shape[1]))
+    hi = jnp.broadcast_to(upper, lo.shape)
+    none = jnp.full_like(y[:1], jnp.inf)
+    lo_next, hi_next = jnp.concatenate([lo, -none]), jnp.concatenate([hi, none])
+    lo_prev, hi_prev = jnp.concatenate([-none, lo]), jnp.concatenate([none, hi])
+    m_lo = jnp.maximum(3.0 * (lo_next - y), 3.0 * (y - hi_prev))
+    m_hi = jnp.minimum(3.0 * (hi_next - y), 3.0 * (y - lo_prev))
     return jnp.minimum(m_lo, 0.0), jnp.maximum(m_hi, 0.0)
+
+
+def segment_ranges(
+    waypoints: Array, lower: Array, upper: Array, monotone: Array
+) -> tuple[Array, Array]:
+    """The range (K, N) each segment of the spline through (K + 1, N) ``waypoints`` keeps: the
+    joint range [``lower``, ``upper``]; with ``monotone`` also the interval between the
+    segment's two knots, so that no joint overshoots a knot or turns between two (a
+    shape-preserving spline: C1 where that clamps a tangent). The C2 spline through knots at
+    unit spacing swings back and forth on a short step beside a long one (a large tangent at
+    the end of a small step): on random tasks the open fingers swung 3 cm off the short chord
+    from the grasp to the lift and into a neighbouring object; more knots per segment keep the
+    ratio of steps, so they do not help, while the interval bound does."""
+    y = waypoints
+    low = jnp.maximum(lower, jnp.minimum(y[:-1], y[1:]))
+    high = jnp.minimum(upper, jnp.maximum(y[:-1], y[1:]))
+    low = jnp.where(monotone, low, jnp.broadcast_to(lower, low.shape))
+    high = jnp.where(monotone, high, jnp.broadcast_to(upper, high.shape))
+    return low, high
 
 
 def _c2_tangents(y: Array, fixed: Array, value: Array) -> Array:
@@ -275,14 +292,19 @@ def _leaves_range(coef: Array, lower: Array, upper: Array) -> Array:
 
 
 def _bounded_spline_one(
-    waypoints: Array, lower: Array, upper: Array, zero: Array | None = None
+    waypoints: Array,
+    lower: Array,
+    upper: Array,
+    zero: Array | None = None,
+    monotone: Array | bool = False,
 ) -> Array:
     """Coefficients (K, 4, N) of the spline through (K + 1, N) waypoints that keeps each joint
     within [lower, upper] (N,): the natural spline, with the tangents of the knots where it
     would leave the range clamped (module docstring). ``zero`` (K + 1, N): knot tangents that
-    are zero from the start (``grasp_knot_tangents``)."""
+    are zero from the start (``grasp_knot_tangents``). ``monotone``: every segment also keeps
+    between its two knots (``segment_ranges``)."""
     y = waypoints
-    lower, upper = lower.astype(y.dtype), upper.astype(y.dtype)
+    lower, upper = segment_ranges(y, lower.astype(y.dtype), upper.astype(y.dtype), monotone)
     m_lo, m_hi = _tangent_bounds(y, lower, upper)
     fixed = jnp.zeros(y.shape, dtype=bool) if zero is None else zero
     value = jnp.zeros_like(y)
@@ -397,23 +419,28 @@ def natural_spline(waypoints: Float[ArrayLike, "*batch K+1 N"]) -> Spline:
 
 
 @jax.jit
-def _bounded_spline(waypoints: Array, lower: Array, upper: Array) -> Spline:
-    return Spline(_over_batch(_bounded_spline_one, 2, 1, 1)(waypoints, lower, upper))
+def _bounded_spline(waypoints: Array, lower: Array, upper: Array, monotone: Array) -> Spline:
+    def one(w, lo, hi, m):
+        return _bounded_spline_one(w, lo, hi, None, m)
+
+    return Spline(_over_batch(one, 2, 1, 1, 0)(waypoints, lower, upper, monotone))
 
 
 def bounded_spline(
     waypoints: Float[ArrayLike, "*batch K+1 N"],
     lower: Float[ArrayLike, " N"],
     upper: Float[ArrayLike, " N"],
+    monotone: bool = False,
 ) -> Spline:
     """The cubic spline through ``waypoints`` (knots at ``s = 0, 1, ..., K``) that keeps every
     joint within [``lower``, ``upper``] at every ``s`` (``-inf``/``inf`` for an unbounded joint):
     the natural spline if that keeps the range; else the tangents beside the segments that would
     leave it are clamped (C1 there) and the others solved again for C2 (module docstring).
-    Waypoints outside the range are passed through with a zero tangent."""
+    Waypoints outside the range are passed through with a zero tangent. ``monotone``: every
+    segment also keeps between its two knots, joint by joint (``segment_ranges``)."""
     waypoints = _check_waypoints(waypoints, None)
     lower, upper = _check_range(lower, upper, waypoints.shape[-1])
-    return _bounded_spline(waypoints, lower, upper)
+    return _bounded_spline(waypoints, lower, upper, jnp.asarray(bool(monotone)))
 
 
 def path_knots(
@@ -488,13 +515,14 @@ def _time_one(
     limits: TimingLimits,
     grasp_index: Array,
     grasp_speed: Array,
+    monotone: Array,
     n: int,
     palm_frame: str,
 ):
     """Time-optimal rest-to-rest scaling of the spline through one candidate's waypoints."""
     dtype = waypoints.dtype
     zero = grasp_knot_tangents(waypoints, grasp_index)
-    coef = _bounded_spline_one(waypoints, limits.lower, limits.upper, zero)
+    coef = _bounded_spline_one(waypoints, limits.lower, limits.upper, zero, monotone)
     dq0, ddq0, dq1, ddq1, jerk = _grid(coef, n)
     delta = 1.0 / n
     two_delta = 2.0 * delta
@@ -579,17 +607,21 @@ def time_parameterize_flat(
     limits: TimingLimits,
     grasp_index: Array,
     grasp_speed: Array,
+    monotone: Array,
     points_per_segment: int,
     palm_frame: str,
 ) -> TimedPath:
-    """One compiled call for a flat batch (B, K + 1, N) of candidates, with a grasp index and a
-    grasp speed each, the arguments already checked: ``time_parameterize`` checks, broadcasts
-    and flattens them, then calls this (one compiled program per shape, not per number)."""
+    """One compiled call for a flat batch (B, K + 1, N) of candidates, with a grasp index, a
+    grasp speed and a spline choice each, the arguments already checked:
+    ``time_parameterize`` checks, broadcasts and flattens them, then calls this (one compiled
+    program per shape, not per number)."""
 
-    def one(w, i, v):
-        return _time_one(robot, w, limits, i, v, points_per_segment, palm_frame)
+    def one(w, i, v, m):
+        return _time_one(robot, w, limits, i, v, m, points_per_segment, palm_frame)
 
-    coef, sdot, sddot, t, duration, ok = jax.vmap(one)(waypoints, grasp_index, grasp_speed)
+    coef, sdot, sddot, t, duration, ok = jax.vmap(one)(
+        waypoints, grasp_index, grasp_speed, monotone
+    )
     return TimedPath(points_per_segment, Spline(coef), sdot, sddot, t, duration, ok)
 
 
@@ -675,13 +707,14 @@ def time_parameterize(
     limits: TimingLimits | None = None,
     grasp_index: int | Int[ArrayLike, " *batch"] | None = None,
     grasp_speed: float | Float[ArrayLike, " *batch"] | None = None,
+    monotone: bool | Bool[ArrayLike, " *batch"] = False,
     points_per_segment: int = 100,
     palm_frame: str = PALM_FRAME,
 ) -> TimedPath:
     """Shortest rest-to-rest timing of the cubic spline through ``waypoints`` that keeps every
     joint within ``limits`` at all times: within its position range (the path is
-    ``bounded_spline``, the natural spline unless that leaves the range) and within its velocity
-    and acceleration bounds.
+    ``bounded_spline``, the natural spline unless that leaves the range, or with ``monotone``
+    the shape-preserving one) and within its velocity and acceleration bounds.
 
     Args:
         robot: the robot (its planner limits are the default ``limits``; its kinematics give the
@@ -697,6 +730,9 @@ def time_parameterize(
             0 stops the robot there; ``inf`` is no bound.
         points_per_segment: grid intervals per spline segment (static; finer is closer to the
             time-optimal duration and slower to compute).
+        monotone: per candidate or shared: every joint keeps between its values at the two
+            knots of each segment (``segment_ranges``: no overshoot, C1 where that clamps)
+            instead of the C2 spline.
         palm_frame: the body or site whose speed ``grasp_speed`` bounds.
     """
     waypoints = _check_waypoints(waypoints, robot.num_q)
@@ -722,6 +758,9 @@ def time_parameterize(
     grasp_speed = _broadcast_batch(
         "grasp_speed", jnp.asarray(grasp_speed, dtype=waypoints.dtype), batch
     )
+    if jnp.asarray(monotone).dtype != jnp.bool_:
+        raise ConfigurationError(f"monotone must be True or False; got {monotone!r}")
+    monotone = _broadcast_batch("monotone", jnp.asarray(monotone), batch)
     flat = waypoints.reshape(-1, num_knots, robot.num_q)
     size = flat.shape[0]
     out = time_parameterize_flat(
@@ -730,6 +769,7 @@ def time_parameterize(
         limits,
         grasp_index.reshape(size).astype(jnp.int32),
         grasp_speed.reshape(size),
+        monotone.reshape(size),
         points_per_segment,
         palm_frame,
     )

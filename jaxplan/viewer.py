@@ -773,6 +773,7 @@ def recorded_execution(record: dict, scene):
         place_waypoint=int(record["place_waypoint"]),
         palm_pick_pose=(np.asarray(pose["position"], dtype=float), rot.reshape(3, 3)),
         rate=rate,
+        monotone=trajectory.get("spline", "natural") == "monotone",
     )
     return dataclasses.replace(
         layout,

@@ -160,6 +160,7 @@ def task_record(result, robot) -> dict:
         "lowest_cost_execution_time_s": None if low_v is None else low_v.execution_time_s,
         "best_seed": result.best,
         "fallback": result.fallback,
+        "spline": result.spline,
         "execution_time_unbounded_grasp_s": unbounded_grasp_time(result, robot),
         "planning_time_s": result.planning_time_s,
         "place_planning_time_s": result.place_planning_time_s,

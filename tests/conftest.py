@@ -128,6 +128,25 @@ def robot(scene) -> jaxplan.Robot:
     return scene.robot
 
 
+SHORT_BESIDE_LONG = [
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.57, 0.0],
+    [0.0178, 0.0991, -0.1857, 0.0088, -0.3388, 0.307, -1.3665, 0.5066],
+    [0.0357, 0.1982, -0.3726, 0.0184, -0.6649, 0.6122, -1.1584, 1.0138],
+    [0.0541, 0.2971, -0.5611, 0.0294, -0.9734, 0.9147, -0.9441, 1.5222],
+    [0.0728, 0.3959, -0.7509, 0.0415, -1.2705, 1.2145, -0.7259, 2.0326],
+    [0.1923, 0.3857, -0.7498, 0.0406, -1.2679, 1.2108, -0.7258, 2.037],
+    [0.1922, 0.3846, -0.7479, 0.0686, -1.2617, 1.2031, -0.7263, 2.0465],
+    [0.2745, 0.5494, -0.2815, 0.3093, -0.7864, 1.1837, -1.1386, 2.2022],
+    [0.1547, 0.6258, 0.0291, 0.5092, -0.6168, 1.1146, -1.3048, 2.4963],
+    [0.0678, 0.729, 0.3629, 0.5191, -0.4358, 1.2392, -1.4203, 2.731],
+    [0.0533, 0.8143, 0.3907, 0.4902, -0.5047, 1.2248, -1.3856, 2.6693],
+]
+"""A one-step plan of ``random_scene(61)`` (a fallback seed of its second round; 4 decimals): the
+pick at waypoint 5, the lift to 6 a step of 3 cm beside long ones. The C2 spline swung the
+open fingers off that short segment into a neighbouring soup can
+(``tests/test_timing.py``, ``tests/test_pipeline.py``)."""
+
+
 def random_configurations(robot: jaxplan.Robot, count: int, seed: int = 0) -> np.ndarray:
     """In-limit configurations of the planning joints; the unlimited base within a few metres."""
     return jaxplan.sample_configurations(robot, count, seed)

@@ -37,7 +37,7 @@ def hand_made(q0, qd, close_tick=0, approach=(1.0, 0.0, 0.0), mode="one-step") -
         close_tick=np.full(batch, close_tick), release_tick=full, end_tick=full,
         pick_support_until=np.zeros(batch), place_support_from=np.zeros(batch),
         palm_pick_pos=np.zeros((batch, 3)), palm_pick_rot=np.broadcast_to(rot, (batch, 3, 3)),
-        motion_time=full / RATE, ok=np.ones(batch, bool),
+        motion_time=full / RATE, ok=np.ones(batch, bool), monotone=np.zeros(batch, bool),
     )  # fmt: skip
 
 

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import SHORT_BESIDE_LONG
 
 import jaxplan
 from jaxplan import pipeline, plan_file, planner, program_store, rollout
@@ -425,7 +426,7 @@ def _executions(ticks: list[int]) -> Execution:
         end_tick=np.array(ticks) - 1, pick_support_until=np.zeros(n),
         place_support_from=np.zeros(n), palm_pick_pos=np.zeros((n, 3)),
         palm_pick_rot=np.broadcast_to(np.eye(3), (n, 3, 3)), motion_time=np.zeros(n),
-        ok=np.ones(n, bool),
+        ok=np.ones(n, bool), monotone=np.zeros(n, bool),
     )  # fmt: skip
 
 
@@ -467,6 +468,58 @@ def test_rounds_stop_at_the_first_executable_candidate_and_agree_with_all(width)
             assert np.all(np.asarray(ex.qd_ref)[i, truth[s][1] :] == 0.0)
     with pytest.raises(jaxplan.ConfigurationError, match="width"):
         pipeline.simulate_in_rounds([1], 0, execute)
+
+
+def test_a_round_without_an_executable_candidate_is_executed_again_on_the_monotone_spline():
+    """``execute_round`` on made-up outcomes: a round that holds an executable candidate on the
+    C2 spline is returned as it is, without a second call; one that holds none is executed again
+    on the monotone spline, whose outcome is returned if it holds an executable one (else the
+    first); ``retry=False`` never calls again."""
+    for first_ok, again_ok, retry in [
+        (True, False, True), (False, True, True), (False, False, True), (False, True, False),
+    ]:  # fmt: skip
+        calls = []
+
+        def execute(seeds, monotone, first_ok=first_ok, again_ok=again_ok, calls=calls):
+            calls.append(monotone)
+            ok = again_ok if monotone else first_ok
+            ticks = [120 if monotone else 100] * len(seeds)
+            return [_verdict(ok and i == 1, 1.0) for i in range(len(seeds))], _executions(ticks)
+
+        verdicts, ex = pipeline.execute_round(execute, [4, 7, 9], retry)
+        took_again = retry and not first_ok
+        assert calls == ([False, True] if took_again else [False])
+        returned_again = took_again and again_ok
+        assert ex.num_ticks == (120 if returned_again else 100)
+        assert [v.executable for v in verdicts] == [False, first_ok or returned_again, False]
+
+
+def test_the_monotone_spline_executes_a_plan_the_c2_spline_cuts_into_a_neighbour():
+    """A one-step plan of ``random_scene(61)`` (a fallback seed): executed on the C2 spline,
+    MuJoCo's check of the executed trajectory on the real geometry finds a finger pad in the
+    soup can beside the object (the spline swings off the short segment after the pick); on
+    the monotone spline the same waypoints execute (simulated and checked alike), at most a
+    few per cent slower."""
+    scene = random_scene(61, jaxplan.default_scene())
+    task = resolve_task(scene)
+    w = np.asarray(SHORT_BESIDE_LONG)
+    palm = jaxplan.frame_pose(scene.robot, jnp.asarray(w[5]), "hand_palm_link")
+    pos, rot = (np.asarray(x) for x in palm)
+    errors = [
+        np.linalg.norm(g.pick_pos - pos) + np.linalg.norm(g.pick_rot - rot) for g in task.grasps
+    ]
+    grasp = np.array([int(np.argmin(errors))])  # the grasp the plan reaches at the pick
+    outcome = {}
+    for monotone in (False, True):
+        outcome[monotone] = pipeline.execute_seeds(
+            scene, task, w[None], [0], grasp, "one-step", 5, 10, PlanConfig(), monotone=monotone
+        )
+    (c2,), c2_ex = outcome[False]
+    (mono,), mono_ex = outcome[True]
+    assert not c2.executable and any("hand_r_pad / soup_can" in r for r in c2.reasons), c2
+    assert mono.executable, mono.reasons
+    assert bool(mono_ex.monotone[0]) and not bool(c2_ex.monotone[0])
+    assert c2.execution_time_s < mono.execution_time_s < 1.05 * c2.execution_time_s
 
 
 @pytest.mark.parametrize("mode", MODES)

@@ -15,6 +15,7 @@ import jax
 import numpy as np
 import pytest
 import scipy.interpolate
+from conftest import SHORT_BESIDE_LONG
 
 import jaxplan
 from jaxplan import timing
@@ -307,6 +308,24 @@ def test_bounded_spline_is_the_natural_spline_where_that_keeps_the_range(
     assert range_violation(q, joint_range).max() <= 1e-12
 
 
+def keeps_limits_between_samples_and_passes_the_knots(
+    timed: timing.TimedPath, knots: np.ndarray, n: int, limits, joint_range
+) -> None:
+    """The range, velocity and acceleration limits at random times between the samples, and
+    the path through every knot at the times of the knots' grid points (``n`` per segment)."""
+    vlim, alim = limits
+    t = np.random.default_rng(1).uniform(0.0, 1.0, size=(len(knots), 20000))
+    q, qd, qdd = (
+        np.asarray(x)
+        for x in timing.evaluate_trajectory(timed, t * np.asarray(timed.duration)[:, None])
+    )
+    assert range_violation(q, joint_range).max() <= 1e-9
+    assert np.abs(qd / vlim).max() <= 1.0 + 1e-9
+    assert np.abs(qdd / alim).max() <= 1.0 + 1e-9
+    q = np.asarray(timing.evaluate_trajectory(timed, np.asarray(timed.t)[:, ::n])[0])
+    np.testing.assert_allclose(q, knots, atol=1e-9)
+
+
 def test_timed_near_limit_paths_keep_the_range_and_every_limit(
     robot, near_limit, near_limit_knots, joint_range, limits
 ):
@@ -319,18 +338,7 @@ def test_timed_near_limit_paths_keep_the_range_and_every_limit(
     assert range_violation(q, joint_range).max() <= 1e-9
     assert np.abs(qd / vlim).max() <= 1.0 + 1e-9
     assert np.abs(qdd / alim).max() <= 1.0 + 1e-9
-    # between the samples too
-    t = np.random.default_rng(1).uniform(0.0, 1.0, size=(len(knots), 20000))
-    q, qd, qdd = (
-        np.asarray(x)
-        for x in timing.evaluate_trajectory(timed, t * np.asarray(timed.duration)[:, None])
-    )
-    assert range_violation(q, joint_range).max() <= 1e-9
-    assert np.abs(qd / vlim).max() <= 1.0 + 1e-9
-    assert np.abs(qdd / alim).max() <= 1.0 + 1e-9
-    # through every knot, at the times of the knots' grid points
-    q = np.asarray(timing.evaluate_trajectory(timed, np.asarray(timed.t)[:, ::n])[0])
-    np.testing.assert_allclose(q, knots, atol=1e-9)
+    keeps_limits_between_samples_and_passes_the_knots(timed, knots, n, limits, joint_range)
 
     # time-optimal for its path, as toppra times it
     ratios = {}
@@ -661,3 +669,100 @@ def test_a_wild_path_on_its_limits_is_timed_in_finite_time():
     assert proc.returncode == 0, proc.stderr[-2000:]
     duration = float(proc.stdout.split("duration")[-1])
     assert np.isfinite(duration) and duration > 0.0
+
+
+# --- the shape-preserving spline ------------------------------------------------------------
+
+
+def chord_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Euclidean distance (joint space) of each row of ``q`` from the straight segment a-b."""
+    d = b - a
+    t = np.clip((q - a) @ d / max(float(d @ d), 1e-300), 0.0, 1.0)
+    return np.linalg.norm(q - (a + t[:, None] * d), axis=1)
+
+
+def test_the_monotone_spline_keeps_every_joint_between_its_knots_and_is_c1(batch, joint_range):
+    """Each joint stays within the interval of its two knots on every segment (no overshoot,
+    no turn between knots) and within its range; through the knots, C1 (left and right
+    tangents from the coefficients agree); where a joint turns at a knot its tangent is 0."""
+    lower, upper = joint_range
+    knots = np.asarray(
+        timing.path_knots(np.concatenate([batch[:, :5], [SHORT_BESIDE_LONG[:5]]]), 2)
+    )
+    spline = timing.bounded_spline(knots, lower, upper, monotone=True)
+    num_segments = knots.shape[1] - 1
+    s = dense(num_segments, 200)
+    q = np.asarray(timing.evaluate_spline(spline, s)[0])
+    seg = np.minimum(s.astype(int), num_segments - 1)
+    low = np.minimum(knots[:, :-1], knots[:, 1:])[:, seg]
+    high = np.maximum(knots[:, :-1], knots[:, 1:])[:, seg]
+    assert np.max(np.maximum(low - q, q - high)) <= 1e-12
+    assert range_violation(q, joint_range).max() <= 1e-12
+    coef = np.asarray(spline.coefficients)
+    right = coef[:, 1:, 1]  # dq/ds at the start of segments 1..K-1
+    left = coef[:, :-1, 1] + 2 * coef[:, :-1, 2] + 3 * coef[:, :-1, 3]  # at the ends before
+    np.testing.assert_allclose(left, right, atol=1e-9)
+    step = np.diff(knots, axis=1)
+    turns = step[:, :-1] * step[:, 1:] <= 0.0
+    assert np.abs(right[turns]).max() <= 1e-12
+
+
+def test_the_monotone_spline_holds_a_short_segment_beside_long_ones(robot, joint_range):
+    """On the random task's path the C2 spline (as executions time it: the segments'
+    midpoints as knots) leaves the short pick-to-lift segment by over 2 cm in joint space, and
+    twice the knots per segment by over 1 cm still (the ratio of the steps stays); the
+    monotone one keeps within 3 mm of it and of the approach before it."""
+    w = np.asarray(SHORT_BESIDE_LONG)
+    lower, upper = joint_range
+
+    def off_chords(knots_per_segment: int, monotone: bool) -> np.ndarray:
+        knots = np.asarray(timing.path_knots(w, knots_per_segment))
+        spline = timing.bounded_spline(knots, lower, upper, monotone=monotone)
+        off = []
+        for i in range(len(w) - 1):
+            s = np.linspace(i, i + 1, 401) * knots_per_segment
+            q = np.asarray(timing.evaluate_spline(spline, s)[0])
+            off.append(chord_distance(q, w[i], w[i + 1]).max())
+        return np.array(off)
+
+    natural = {k: off_chords(k, False) for k in (EXECUTION_KNOTS, 2 * EXECUTION_KNOTS)}
+    monotone = off_chords(EXECUTION_KNOTS, True)
+    print("off the chords, C2:", {k: v.round(4) for k, v in natural.items()})
+    print("off the chords, monotone:", monotone.round(4))
+    assert natural[EXECUTION_KNOTS][5] > 0.02 and natural[2 * EXECUTION_KNOTS][5] > 0.01
+    assert monotone[4] < 0.003 and monotone[5] < 0.003
+
+
+def test_timed_monotone_paths_keep_every_limit_near_toppra(robot, batch, limits, joint_range):
+    """Timed on the monotone spline (one-step's grasp bound at the pick): velocity and
+    acceleration limits at 1 kHz and between the samples, the range, through every knot, and
+    time-optimal for its path within 10 % of toppra; per candidate, mixed in one batch."""
+    vlim, alim = limits
+    paths = np.concatenate([batch[:, :5], [SHORT_BESIDE_LONG[:5]]])
+    knots = np.asarray(timing.path_knots(paths, 2))
+    mixed = np.arange(len(knots)) % 2 == 0
+    timed = timing.time_parameterize(
+        robot, knots, grasp_index=2 * PICK, grasp_speed=0.1, monotone=mixed, points_per_segment=50
+    )
+    assert np.all(np.asarray(timed.ok))
+    keeps_limits_between_samples_and_passes_the_knots(timed, knots, 50, limits, joint_range)
+    for path in np.flatnonzero(mixed):
+        alone = timing.time_parameterize(
+            robot, knots[path], grasp_index=2 * PICK, grasp_speed=0.1, monotone=True,
+            points_per_segment=50,
+        )  # fmt: skip
+        assert float(alone.duration) == pytest.approx(float(timed.duration[path]), rel=1e-6)
+    unbounded_grasp = timing.time_parameterize(robot, knots, monotone=mixed, points_per_segment=50)
+    for path in np.flatnonzero(mixed):
+        one = candidate(unbounded_grasp.spline, path)
+        ratio = float(unbounded_grasp.duration[path]) / toppra_duration(
+            spline_path(one, knots[path]), vlim, alim
+        )
+        assert 0.99 <= ratio <= 1.10, (path, ratio)
+
+
+def test_a_bad_monotone_choice_is_an_error(robot):
+    with pytest.raises(jaxplan.ConfigurationError, match="monotone must be True or False"):
+        timing.time_parameterize(robot, np.zeros((3, 8)), monotone=1)
+    with pytest.raises(jaxplan.ConfigurationError, match="monotone must be a scalar or have"):
+        timing.time_parameterize(robot, np.zeros((2, 3, 8)), monotone=np.array([True] * 3))
