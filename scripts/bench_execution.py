@@ -84,6 +84,11 @@ def parse_args(argv=None) -> argparse.Namespace:
         "plan() does, quickest first until one is executable",
     )  # fmt: skip
     parser.add_argument(
+        "--no-monotone-retry", action="store_true",
+        help="the C2 spline only (ExecutionConfig.monotone_retry off: the plans before it), "
+        "for a baseline in the same revision",
+    )  # fmt: skip
+    parser.add_argument(
         "--check", action="store_true",
         help="re-check every success with the independent checker (tests/independent_check.py)",
     )  # fmt: skip
@@ -291,6 +296,7 @@ def main(argv=None) -> None:
         simulate_candidates=args.candidates,
         backend=args.backend,
         simulate_all=args.simulate_all,
+        monotone_retry=not args.no_monotone_retry,
     )
     if args.grasp_speed is not None:
         config = config.replace(grasp_speed=args.grasp_speed)
@@ -319,6 +325,7 @@ def main(argv=None) -> None:
                 "generator": args.generator,
                 "independent_check": args.check,
                 "grasp_speed": config.execution.grasp_speed,
+                "monotone_retry": config.execution.monotone_retry,
             },
             "notes": [
                 "Per task and mode: the fastest executable candidate's simulated execution time "
