@@ -177,9 +177,10 @@ class ExecutionConfig:
     monotone_retry: bool = True
     """When a round of simulated candidates holds no executable one, execute the same seeds
     again on the shape-preserving spline (``execution.build_executions``' ``monotone``: no
-    joint overshoots a waypoint), whose path keeps closer to the verified straight segments
-    where a short one meets a long one; the C2 spline, smoother and quicker, stays the first
-    choice. False: the C2 spline only (the plans before)."""
+    joint overshoots a knot, on ``timing.MONOTONE_KNOTS_PER_SEGMENT`` knots per segment), whose
+    path keeps closer to the verified straight segments where a short one meets a long one;
+    the C2 spline, smoother and mostly quicker, stays the first choice. False: the C2 spline
+    only (the plans before)."""
 
 
 _FLAT: dict[str, tuple[str | None, str]] = {

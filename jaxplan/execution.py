@@ -43,6 +43,7 @@ from .errors import ConfigurationError, choose
 from .kinematics import Robot, frame_pose
 from .timing import (
     CONTROL_RATE_HZ,
+    MONOTONE_KNOTS_PER_SEGMENT,
     PALM_FRAME,
     PATH_KNOTS_PER_SEGMENT,
     TimingLimits,
@@ -96,8 +97,8 @@ class Execution:
     ok: Bool[Array, " B"]
     """Whether the timing succeeded (finite durations)."""
     monotone: Bool[Array, " B"]
-    """Whether the path is the shape-preserving spline (``build_executions``' ``monotone``)
-    rather than the C2 one."""
+    """Whether the path is the shape-preserving spline (``build_executions``' ``monotone``, on
+    ``MONOTONE_KNOTS_PER_SEGMENT`` knots per planned segment) rather than the C2 one."""
 
     @property
     def num_candidates(self) -> int:
@@ -161,16 +162,14 @@ def concatenate_executions(parts: Sequence[Execution]) -> Execution:
     return jax.tree_util.tree_map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *padded)
 
 
-def _monotone(monotone, waypoints) -> np.ndarray:
-    """``monotone`` as a bool array, one per candidate or shared; a clear error otherwise."""
-    value = np.asarray(monotone)
-    batch = np.shape(waypoints)[:-2]
-    if value.dtype != np.bool_ or value.shape not in ((), tuple(batch)):
-        raise ConfigurationError(
-            f"monotone must be True, False or one bool per candidate {tuple(batch)}; "
-            f"got {monotone!r}"
-        )
-    return value
+def _path_shape(monotone, knots_per_segment) -> tuple[bool, int]:
+    """The spline choice and its knots per planned segment (default: ``PATH_KNOTS_PER_SEGMENT``
+    for the C2 spline, ``MONOTONE_KNOTS_PER_SEGMENT`` for the monotone one); clear errors."""
+    if not isinstance(monotone, bool | np.bool_):
+        raise ConfigurationError(f"monotone must be True or False; got {monotone!r}")
+    if knots_per_segment is None:
+        knots_per_segment = MONOTONE_KNOTS_PER_SEGMENT if monotone else PATH_KNOTS_PER_SEGMENT
+    return bool(monotone), knots_per_segment
 
 
 def _knot_times(timed, points_per_segment: int, knots_per_segment: int = 1) -> np.ndarray:
@@ -279,15 +278,16 @@ def motion_times(
     grasp_speed: float | np.ndarray = GRASP_SPEED,
     dwell_s: float = CLOSE_TIME_S,
     points_per_segment: int = 100,
-    knots_per_segment: int = PATH_KNOTS_PER_SEGMENT,
-    monotone: bool | np.ndarray = False,
+    knots_per_segment: int | None = None,
+    monotone: bool = False,
 ) -> np.ndarray:
     """(B,) duration of each candidate's timed motion, as ``build_executions`` times it (dwell
     included, gripper opening not; inf where the timing fails), without sampling the ticks:
     cheap enough to rank thousands of candidates by how fast they would run."""
+    monotone, knots_per_segment = _path_shape(monotone, knots_per_segment)
     _, timing = _time(
         robot, waypoints, mode, pick_waypoint, place_waypoint, limits, grasp_speed, dwell_s,
-        points_per_segment, knots_per_segment, _monotone(monotone, waypoints),
+        points_per_segment, knots_per_segment, monotone,
     )  # fmt: skip
     return np.where(timing.ok & np.isfinite(timing.motion), timing.motion, np.inf)
 
@@ -308,8 +308,8 @@ def build_executions(
     settle_s: float = SETTLE_TIME_S,
     num_ticks: int | None = None,
     points_per_segment: int = 100,
-    knots_per_segment: int = PATH_KNOTS_PER_SEGMENT,
-    monotone: bool | np.ndarray = False,
+    knots_per_segment: int | None = None,
+    monotone: bool = False,
 ) -> Execution:
     """Time planned waypoints (batched, start included) and lay out the controller's ticks.
 
@@ -331,17 +331,18 @@ def build_executions(
         num_ticks: horizon in ticks (default: what the longest candidate needs).
         points_per_segment: the timing's grid resolution (intervals per planned segment).
         knots_per_segment: spline knots per planned segment (``jaxplan.timing.path_knots``):
-            1 is the spline through the waypoints alone; 2 adds the segments' midpoints.
-        monotone: per candidate or shared: the shape-preserving spline, every joint between its
-            values at the two knots of each segment (``jaxplan.timing.segment_ranges``), instead
-            of the C2 one, which can swing off a short segment beside a long one.
+            1 is the spline through the waypoints alone; 2 adds the segments' midpoints; default
+            ``PATH_KNOTS_PER_SEGMENT`` (2), with ``monotone`` ``MONOTONE_KNOTS_PER_SEGMENT`` (4).
+        monotone: the shape-preserving spline, every joint between its values at the two knots
+            of each segment (``jaxplan.timing.segment_ranges``), instead of the C2 one, which
+            can swing off a short segment beside a long one.
     """
     for name, value in (("open_s", open_s), ("settle_s", settle_s)):
         if not value >= 0:
             raise ConfigurationError(f"{name} must be >= 0 s; got {value}")
     if not rate > 0:
         raise ConfigurationError(f"rate must be positive [Hz]; got {rate}")
-    monotone = _monotone(monotone, waypoints)
+    monotone, knots_per_segment = _path_shape(monotone, knots_per_segment)
     w, timing = _time(
         robot, waypoints, mode, pick_waypoint, place_waypoint, limits, grasp_speed, dwell_s,
         points_per_segment, knots_per_segment, monotone,
@@ -399,7 +400,7 @@ def build_executions(
         palm_pick_rot=np.array(rot),
         motion_time=motion,
         ok=finite,
-        monotone=np.broadcast_to(monotone, (batch,)).copy(),
+        monotone=np.full(batch, monotone),
     )
 
 

@@ -970,7 +970,7 @@ def evaluate(
     tolerances: Tolerances | None = None,
     nthread: int | None = None,
     contacts: ContactRules | None = None,
-    monotone: bool | np.ndarray = False,
+    monotone: bool = False,
 ) -> Evaluation:
     """Time-parameterise planned waypoints (B, K + 1, 8), simulate every candidate and pick the
     fastest executable one (what ``plan()`` needs; see ``build_executions`` for the arguments,

@@ -92,6 +92,11 @@ _X_MAX = 1e10
 """Largest squared path speed [1/s^2]; only reached on segments along which nothing moves."""
 _SAMPLE_BLOCK = 128
 """Default sample counts are rounded up to a multiple of this, to share compiled shapes."""
+MONOTONE_KNOTS_PER_SEGMENT = 4
+"""Spline knots per planned segment of an execution's path on the shape-preserving spline
+(``monotone``): each of its segments keeps within the box of its two knots, so more knots hold
+it closer to the straight lines (unlike the C2 spline, whose swing keeps the ratio of the
+steps): on ``random_scene(41)`` a fallback seed executes with 4 and cuts a neighbour with 2."""
 PATH_KNOTS_PER_SEGMENT = 2
 """Spline knots per planned segment in an execution's path (``path_knots``): the waypoints and
 the middle of every straight segment between them. A spline through the waypoints alone bulges

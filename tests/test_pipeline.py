@@ -499,7 +499,7 @@ def test_the_monotone_spline_executes_a_plan_the_c2_spline_cuts_into_a_neighbour
     MuJoCo's check of the executed trajectory on the real geometry finds a finger pad in the
     soup can beside the object (the spline swings off the short segment after the pick); on
     the monotone spline the same waypoints execute (simulated and checked alike), at most a
-    few per cent slower."""
+    tenth slower."""
     scene = random_scene(61, jaxplan.default_scene())
     task = resolve_task(scene)
     w = np.asarray(SHORT_BESIDE_LONG)
@@ -519,7 +519,7 @@ def test_the_monotone_spline_executes_a_plan_the_c2_spline_cuts_into_a_neighbour
     assert not c2.executable and any("hand_r_pad / soup_can" in r for r in c2.reasons), c2
     assert mono.executable, mono.reasons
     assert bool(mono_ex.monotone[0]) and not bool(c2_ex.monotone[0])
-    assert c2.execution_time_s < mono.execution_time_s < 1.05 * c2.execution_time_s
+    assert c2.execution_time_s < mono.execution_time_s < 1.10 * c2.execution_time_s
 
 
 @pytest.mark.parametrize("mode", MODES)

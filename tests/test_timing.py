@@ -711,7 +711,8 @@ def test_the_monotone_spline_holds_a_short_segment_beside_long_ones(robot, joint
     """On the random task's path the C2 spline (as executions time it: the segments'
     midpoints as knots) leaves the short pick-to-lift segment by over 2 cm in joint space, and
     twice the knots per segment by over 1 cm still (the ratio of the steps stays); the
-    monotone one keeps within 3 mm of it and of the approach before it."""
+    monotone one keeps within 3 mm of it and of the approach before it, and on its own knots
+    (``MONOTONE_KNOTS_PER_SEGMENT``) closer on every segment, within 1 mm of those two."""
     w = np.asarray(SHORT_BESIDE_LONG)
     lower, upper = joint_range
 
@@ -726,11 +727,16 @@ def test_the_monotone_spline_holds_a_short_segment_beside_long_ones(robot, joint
         return np.array(off)
 
     natural = {k: off_chords(k, False) for k in (EXECUTION_KNOTS, 2 * EXECUTION_KNOTS)}
-    monotone = off_chords(EXECUTION_KNOTS, True)
+    monotone = {
+        k: off_chords(k, True) for k in (EXECUTION_KNOTS, timing.MONOTONE_KNOTS_PER_SEGMENT)
+    }
     print("off the chords, C2:", {k: v.round(4) for k, v in natural.items()})
-    print("off the chords, monotone:", monotone.round(4))
+    print("off the chords, monotone:", {k: v.round(4) for k, v in monotone.items()})
     assert natural[EXECUTION_KNOTS][5] > 0.02 and natural[2 * EXECUTION_KNOTS][5] > 0.01
-    assert monotone[4] < 0.003 and monotone[5] < 0.003
+    assert monotone[EXECUTION_KNOTS][4] < 0.003 and monotone[EXECUTION_KNOTS][5] < 0.003
+    # its knots hold it closer still, on every segment (the boxes of its knots shrink)
+    closer = monotone[timing.MONOTONE_KNOTS_PER_SEGMENT]
+    assert np.all(closer <= monotone[EXECUTION_KNOTS] + 1e-6) and closer[4:6].max() < 0.001
 
 
 def test_timed_monotone_paths_keep_every_limit_near_toppra(robot, batch, limits, joint_range):
