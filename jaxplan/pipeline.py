@@ -448,27 +448,6 @@ def execute_seeds(
     return verdicts, ex
 
 
-def execute_round(
-    execute: Callable[..., tuple[list[Verdict], Execution]],
-    seeds: list[int],
-    retry: bool,
-    progress: Progress = silent,
-) -> tuple[list[Verdict], Execution]:
-    """One round of candidates: ``execute(seeds, monotone=False)`` (``execute_seeds`` on the C2
-    spline); when none is executable and ``retry`` (``ExecutionConfig.monotone_retry``), the
-    same seeds again on the shape-preserving spline, whose verdicts and executions are returned
-    if one of them is executable (else the first ones). A round that holds an executable
-    candidate is the same as without the retry."""
-    verdicts, executions = execute(seeds, monotone=False)
-    if not retry or any(v.executable for v in verdicts):
-        return verdicts, executions
-    progress("simulate", f"none of {len(seeds)} executable: again on the shape-preserving spline")
-    again, again_executions = execute(seeds, monotone=True)
-    if any(v.executable for v in again):
-        return again, again_executions
-    return verdicts, executions
-
-
 def simulate_in_rounds(
     candidates: list[int],
     width: int,
@@ -494,6 +473,29 @@ def simulate_in_rounds(
         if any(v.executable for v in round_verdicts):
             break
     return done, verdicts, concatenate_executions(parts)
+
+
+def simulate_with_retry(
+    candidates: list[int],
+    width: int,
+    execute: Callable[..., tuple[list[Verdict], Execution]],
+    retry: bool,
+    progress: Progress = silent,
+) -> tuple[list[int], list[Verdict], Execution]:
+    """``simulate_in_rounds`` with ``execute(seeds, monotone=False)`` (the C2 spline); when no
+    candidate is executable and ``retry`` (``ExecutionConfig.monotone_retry``), the same
+    candidates again, in rounds, with ``monotone=True`` (the shape-preserving spline), whose
+    outcome is returned if one of them is executable (else the first). Where any candidate
+    executes on the C2 spline the outcome is the same as without the retry: the quickest
+    executable one, never a slower monotone twin of it."""
+    first = simulate_in_rounds(candidates, width, lambda seeds: execute(seeds, monotone=False))
+    if not retry or fastest_executable(first[1]) is not None:
+        return first
+    progress(
+        "simulate", f"none of {len(candidates)} executable: again on the shape-preserving spline"
+    )
+    again = simulate_in_rounds(candidates, width, lambda seeds: execute(seeds, monotone=True))
+    return again if fastest_executable(again[1]) is not None else first
 
 
 def _motion_times(p: Prepared, candidates: Candidates) -> np.ndarray:
@@ -602,10 +604,8 @@ def _finish(
                     place_wp, p.config, monotone=monotone,
                 )  # fmt: skip
 
-            done, checked, executions = simulate_in_rounds(
-                passed,
-                width,
-                lambda seeds: execute_round(execute, seeds, run.monotone_retry, progress),
+            done, checked, executions = simulate_with_retry(
+                passed, width, execute, run.monotone_retry, progress
             )
             for s, v in zip(done, checked, strict=True):
                 per_seed[s] = v

@@ -470,28 +470,37 @@ def test_rounds_stop_at_the_first_executable_candidate_and_agree_with_all(width)
         pipeline.simulate_in_rounds([1], 0, execute)
 
 
-def test_a_round_without_an_executable_candidate_is_executed_again_on_the_monotone_spline():
-    """``execute_round`` on made-up outcomes: a round that holds an executable candidate on the
-    C2 spline is returned as it is, without a second call; one that holds none is executed again
-    on the monotone spline, whose outcome is returned if it holds an executable one (else the
-    first); ``retry=False`` never calls again."""
-    for first_ok, again_ok, retry in [
-        (True, False, True), (False, True, True), (False, False, True), (False, True, False),
-    ]:  # fmt: skip
+def test_candidates_none_of_which_executes_are_executed_again_on_the_monotone_spline():
+    """``simulate_with_retry`` on made-up outcomes per seed and spline: where any candidate
+    executes on the C2 spline, the outcome is ``simulate_in_rounds``' on it and nothing runs
+    on the monotone spline; where none does, the candidates are simulated again in rounds on
+    the monotone spline, whose outcome is returned if one executes (else the C2 one);
+    ``retry=False`` never runs the monotone spline."""
+    rng = np.random.default_rng(1)
+    for _ in range(60):
+        n, width, retry = int(rng.integers(1, 8)), int(rng.integers(1, 4)), bool(rng.random() < 0.8)
+        seeds = rng.permutation(20)[:n].tolist()
+        ok = {(s, m): bool(rng.random() < (0.15 if not m else 0.4)) for s in seeds for m in (0, 1)}
         calls = []
 
-        def execute(seeds, monotone, first_ok=first_ok, again_ok=again_ok, calls=calls):
+        def execute(round_seeds, monotone, ok=ok, calls=calls):
             calls.append(monotone)
-            ok = again_ok if monotone else first_ok
-            ticks = [120 if monotone else 100] * len(seeds)
-            return [_verdict(ok and i == 1, 1.0) for i in range(len(seeds))], _executions(ticks)
+            verdicts = [
+                _verdict(ok[s, int(monotone)], 100.0 + i) for i, s in enumerate(round_seeds)
+            ]
+            return verdicts, _executions([120 if monotone else 100] * len(round_seeds))
 
-        verdicts, ex = pipeline.execute_round(execute, [4, 7, 9], retry)
-        took_again = retry and not first_ok
-        assert calls == ([False, True] if took_again else [False])
-        returned_again = took_again and again_ok
-        assert ex.num_ticks == (120 if returned_again else 100)
-        assert [v.executable for v in verdicts] == [False, first_ok or returned_again, False]
+        done, verdicts, ex = pipeline.simulate_with_retry(seeds, width, execute, retry)
+        c2 = any(ok[s, 0] for s in seeds)
+        mono = any(ok[s, 1] for s in seeds)
+        took_again = retry and not c2
+        assert (True in calls) == took_again
+        on_monotone = took_again and mono
+        assert ex.num_ticks == (120 if on_monotone else 100)
+        spline = int(on_monotone)
+        want = [s for s in seeds if ok[s, spline]]
+        best = rollout.fastest_executable(verdicts)
+        assert (None if best is None else done[best]) == (want[0] if want else None)
 
 
 def test_the_monotone_spline_executes_a_plan_the_c2_spline_cuts_into_a_neighbour():
