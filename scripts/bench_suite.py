@@ -4,7 +4,9 @@ workers, the Ray test's cluster, the command-line runs) every ``--interval`` sec
 
 Records the wall time, pytest's exit status and summary line, the peak of the summed resident
 memory with the processes that made it up at that moment, and the largest single process (what
-``/usr/bin/time -v`` reports as its maximum resident set size). Linux only (``/proc``). Run from
+``/usr/bin/time -v`` reports as its maximum resident set size), and a timeline of the summed
+memory (a point every ``--timeline-every`` seconds, with the largest processes at that moment:
+where the suite's other peaks lie). Linux only (``/proc``). Run from
 the repository root, nothing else running::
 
     python3 scripts/bench_suite.py                       # the suite as configured (-n auto)
@@ -29,6 +31,9 @@ def parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("results/bench_suite.json"))
     parser.add_argument("--interval", type=float, default=0.5, help="sampling period [s]")
+    parser.add_argument(
+        "--timeline-every", type=float, default=5.0, help="timeline point period [s]"
+    )
     parser.add_argument("pytest_args", nargs="*", help="passed to pytest (after --)")
     return parser.parse_args()
 
@@ -77,26 +82,36 @@ def main() -> None:
     args = parse_args()
     if not Path("/proc/self/statm").exists():
         raise SystemExit("bench_suite.py samples /proc: it runs on Linux only")
-    if args.interval <= 0:
-        raise SystemExit(f"--interval must be positive; got {args.interval}")
+    if args.interval <= 0 or args.timeline_every <= 0:
+        raise SystemExit(
+            "--interval and --timeline-every must be positive; "
+            f"got {args.interval} and {args.timeline_every}"
+        )
     command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args.pytest_args]
     log = tempfile.TemporaryFile(mode="w+")
     start = time.perf_counter()
     proc = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, text=True)
     peak_total, peak_at, peak_processes, peak_single, samples = 0, 0.0, [], 0, 0
+    timeline, next_point = [], 0.0
     while proc.poll() is None:
         table = process_table()
         tree = [pid for pid in descendants(proc.pid, table) if pid in table]
         total = sum(table[pid][1] for pid in tree)
         samples += 1
         peak_single = max([peak_single] + [table[pid][1] for pid in tree])
-        if total > peak_total:
-            peak_total, peak_at = total, time.perf_counter() - start
-            peak_processes = sorted(
+        now = time.perf_counter() - start
+        if total > peak_total or now >= next_point:
+            processes = sorted(
                 ({"resident_mb": round(table[pid][1] / 2**20), "command": without_paths(table[pid][2])[:120]}
                  for pid in tree),
                 key=lambda p: -p["resident_mb"],
             )  # fmt: skip
+        if total > peak_total:
+            peak_total, peak_at, peak_processes = total, now, processes
+        if now >= next_point:
+            largest = [f"{p['resident_mb']} {p['command'][:40]}" for p in processes[:4]]
+            timeline.append([round(now, 1), round(total / 2**20), largest])
+            next_point = now + args.timeline_every
         time.sleep(args.interval)
     wall = time.perf_counter() - start
     log.seek(0)
@@ -119,6 +134,10 @@ def main() -> None:
             "peak_processes": peak_processes[:12],
             "largest_process_mb": round(peak_single / 2**20),
             "samples": samples,
+        },
+        "timeline": {
+            "columns": ["t_s", "total_resident_mb", "largest_processes_mb_and_command"],
+            "points": timeline,
         },
     }
     write_json_atomic(args.out, record)

@@ -104,18 +104,31 @@ def _return_freed_memory() -> None:
         libc.malloc_trim(0)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def release_compiled_programs():
-    """After each test file, drop the programs it compiled (jit's caches, the program store's
-    loaded programs) and return the memory: a later file that needs one loads it from this
-    session's persistent compilation cache (a load, not a compilation) instead of every file's
-    programs staying resident, so the suite's memory peak is about one file's, not their sum
-    (470 passed with 3.2 GB at most, 5.8 GB before; README)."""
-    yield
+def _release_compiled_programs() -> None:
+    """Drop the programs this process compiled (jit's caches, the program store's loaded
+    programs) and return their memory: a later call loads them from this session's persistent
+    compilation cache (a load, not a compilation)."""
     jax.clear_caches()
     program_store.forget()
     gc.collect()
     _return_freed_memory()
+
+
+@pytest.fixture(autouse=True, scope="module")
+def release_compiled_programs():
+    """After each test file, its programs released (``_release_compiled_programs``), so that
+    the suite's memory peak is about one file's, not every file's programs at once (470 passed
+    with 3.2 GB at most, 5.8 GB before; README)."""
+    yield
+    _release_compiled_programs()
+
+
+@pytest.fixture
+def planner_released():
+    """Before the test, the programs that this process's earlier tests and fixtures compiled
+    released: for a test whose planning runs in other processes (the Ray cluster's workers),
+    so that this one does not hold its own planner's memory beside theirs."""
+    _release_compiled_programs()
 
 
 @pytest.fixture(scope="session")

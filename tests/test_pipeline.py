@@ -243,7 +243,10 @@ def test_batched_tasks_equal_single_plans_and_do_not_recompile(scene):
     together = plan_many(scenes, num_seeds=2, key=3, config=config)
     alone = [plan(s, num_seeds=2, key=3, config=config) for s in scenes]
     for a, b in zip(together, alone, strict=True):
-        np.testing.assert_allclose(a.waypoints, b.waypoints, atol=1e-6)
+        # two programs (a batch of two tasks, of one), whose sums the compiler may vectorise
+        # differently for the CPU at hand: the solver's iterations grow the last bits' difference
+        # to 2e-5 on an AMD EPYC (under 1e-6 on the machine this test was written on)
+        np.testing.assert_allclose(a.waypoints, b.waypoints, atol=1e-4)
         np.testing.assert_array_equal(a.status, b.status)
     before = solver_programs()
     plan(random_scene(3, scene), num_seeds=2, key=5, config=config)
