@@ -3,6 +3,7 @@
 import atexit
 import ctypes
 import ctypes.util
+import fcntl
 import gc
 import os
 import shutil
@@ -59,6 +60,14 @@ SCHEDULE = (
 PEAK_MEMORY_FILES = frozenset({"test_pipeline.py", "test_solver.py", "test_timing.py"})
 WORKERS_AT_MOST = 4
 WORKER_MEMORY_BYTES = 4 << 30
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers",
+        "alone: the test runs while no test file runs on another pytest-xdist worker (a test "
+        "that starts planner processes of its own, whose memory would add to theirs)",
+    )
 
 
 def pytest_collection_modifyitems(config, items):
@@ -129,6 +138,63 @@ def planner_released():
     released: for a test whose planning runs in other processes (the Ray cluster's workers),
     so that this one does not hold its own planner's memory beside theirs."""
     _release_compiled_programs()
+
+
+class _Turns:
+    """The test files' turns among the pytest-xdist workers: a file runs (its first test's
+    setup to its last test's teardown, where its programs are released) beside the other
+    workers' files, and an ``alone`` test waits until no file is running on another worker and
+    lets none start until its own file ends: the processes it starts then run beside idle
+    workers that hold no compiled programs, not beside a worker's planner (in the suite's run
+    of ``scripts/bench_suite.py``, the Ray test took 31 s alone against 86 s beside another
+    file, and the suite's peak came down from 5.50 to 4.63 GiB: README). Two locks in the session's
+    folder, shared by the workers: the running files' lock, and a gate that the alone test
+    holds, so that new files cannot keep it waiting. One process (``-n 0``): no locks."""
+
+    def __init__(self):
+        self.files = None
+        self.module = None
+
+    def _lock(self, name: str):
+        if self.files is None:
+            folder = os.environ["JAXPLAN_TEST_SESSION_CACHE"]
+            self.files = {
+                n: open(os.path.join(folder, f"tests.{n}"), "a") for n in ("gate", "running")
+            }
+        return self.files[name]
+
+    def begin(self, module, alone: bool) -> None:
+        if module is not self.module:
+            self.module = module
+            fcntl.flock(self._lock("gate"), fcntl.LOCK_SH)
+            fcntl.flock(self._lock("running"), fcntl.LOCK_SH)
+            fcntl.flock(self._lock("gate"), fcntl.LOCK_UN)
+        if alone:  # both held until the file ends
+            fcntl.flock(self._lock("gate"), fcntl.LOCK_EX)
+            fcntl.flock(self._lock("running"), fcntl.LOCK_EX)
+
+    def end(self, module, next_module) -> None:
+        if next_module is not module:
+            self.module = None
+            fcntl.flock(self._lock("running"), fcntl.LOCK_UN)
+            fcntl.flock(self._lock("gate"), fcntl.LOCK_UN)
+
+
+_TURNS = _Turns()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """Every test's setup, call and teardown (its file's fixtures built or torn down with it)
+    in its file's turn (``_Turns``)."""
+    if "PYTEST_XDIST_WORKER" not in os.environ:
+        yield
+        return
+    _TURNS.begin(item.module, alone=item.get_closest_marker("alone") is not None)
+    try:
+        yield
+    finally:
+        _TURNS.end(item.module, nextitem.module if nextitem is not None else None)
 
 
 @pytest.fixture(scope="session")

@@ -335,6 +335,7 @@ def test_the_command_help_imports_nothing_heavy():
     assert parsed.func is not None and "resume" in parsed.interrupted
 
 
+@pytest.mark.alone
 def test_ray_on_two_local_workers_gives_the_same_plans(first_run, planner_released, tmp_path):
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install -e '.[cluster]')")
     tasks, out_local, _ = first_run
