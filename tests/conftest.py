@@ -179,8 +179,17 @@ class _Turns:
             fcntl.flock(self._lock("running"), fcntl.LOCK_UN)
             fcntl.flock(self._lock("gate"), fcntl.LOCK_UN)
 
+    def close(self) -> None:
+        for lock in (self.files or {}).values():
+            lock.close()
+        self.files = None
+
 
 _TURNS = _Turns()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _TURNS.close()
 
 
 @pytest.hookimpl(hookwrapper=True)
