@@ -140,7 +140,7 @@ def planner_released():
     _release_compiled_programs()
 
 
-class _Turns:
+class FileTurns:
     """The test files' turns among the pytest-xdist workers: a file runs (its first test's
     setup to its last test's teardown, where its programs are released) beside the other
     workers' files, and an ``alone`` test waits until no file is running on another worker and
@@ -170,6 +170,9 @@ class _Turns:
             fcntl.flock(self._lock("running"), fcntl.LOCK_SH)
             fcntl.flock(self._lock("gate"), fcntl.LOCK_UN)
         if alone:  # both held until the file ends
+            # its own file's share let go first: two alone tests on two workers then wait at the
+            # gate one for the other, never each for the other's share
+            fcntl.flock(self._lock("running"), fcntl.LOCK_UN)
             fcntl.flock(self._lock("gate"), fcntl.LOCK_EX)
             fcntl.flock(self._lock("running"), fcntl.LOCK_EX)
 
@@ -185,7 +188,7 @@ class _Turns:
         self.files = None
 
 
-_TURNS = _Turns()
+_TURNS = FileTurns()
 
 
 def pytest_sessionfinish(session, exitstatus):
@@ -195,7 +198,7 @@ def pytest_sessionfinish(session, exitstatus):
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     """Every test's setup, call and teardown (its file's fixtures built or torn down with it)
-    in its file's turn (``_Turns``)."""
+    in its file's turn (``FileTurns``)."""
     if "PYTEST_XDIST_WORKER" not in os.environ:
         yield
         return
