@@ -126,8 +126,8 @@ def _release_compiled_programs() -> None:
 @pytest.fixture(autouse=True, scope="module")
 def release_compiled_programs():
     """After each test file, its programs released (``_release_compiled_programs``), so that
-    the suite's memory peak is about one file's, not every file's programs at once (470 passed
-    with 3.2 GB at most, 5.8 GB before; README)."""
+    the suite's memory peak is about one file's, not every file's programs at once (when it
+    came in, 15adc23's README: the largest process 3.2 GB at most, 5.8 GB before)."""
     yield
     _release_compiled_programs()
 
@@ -155,12 +155,14 @@ class FileTurns:
         self.files = None
         self.module = None
 
+    @staticmethod
+    def path(name: str) -> str:
+        """The file of lock ``name`` (``gate`` or ``running``) in the session's folder."""
+        return os.path.join(os.environ["JAXPLAN_TEST_SESSION_CACHE"], f"tests.{name}")
+
     def _lock(self, name: str):
         if self.files is None:
-            folder = os.environ["JAXPLAN_TEST_SESSION_CACHE"]
-            self.files = {
-                n: open(os.path.join(folder, f"tests.{n}"), "a") for n in ("gate", "running")
-            }
+            self.files = {n: open(self.path(n), "a") for n in ("gate", "running")}
         return self.files[name]
 
     def begin(self, module, alone: bool) -> None:

@@ -4,15 +4,14 @@ while it runs. Each ``FileTurns`` opens the locks anew, so threads stand in for 
 locks belong to the open file, not the process)."""
 
 import fcntl
-import os
 import threading
 import time
 
 from conftest import FileTurns
 
 
-def _gate_is_held(folder) -> bool:
-    with open(os.path.join(folder, "tests.gate"), "a") as probe:
+def _gate_is_held() -> bool:
+    with open(FileTurns.path("gate"), "a") as probe:
         try:
             fcntl.flock(probe, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -47,7 +46,7 @@ def test_an_alone_test_waits_for_the_running_file_and_holds_off_new_ones(tmp_pat
     threads = [threading.Thread(target=run_alone), threading.Thread(target=run_later)]
     threads[0].start()
     deadline = time.monotonic() + 10.0
-    while not _gate_is_held(tmp_path):  # the alone test has taken the gate
+    while not _gate_is_held():  # the alone test has taken the gate
         assert time.monotonic() < deadline, "the alone test never took the gate"
         time.sleep(0.01)
     threads[1].start()
