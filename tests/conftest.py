@@ -1,13 +1,25 @@
 """Shared fixtures. Precision checks run in float64."""
 
+from __future__ import annotations
+
 import atexit
 import ctypes
 import ctypes.util
 import fcntl
 import gc
+import json
 import os
 import shutil
 import tempfile
+import time
+from typing import TYPE_CHECKING
+
+import pytest
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    import jaxplan
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # the persistent compilation cache (plan() turns it on) in a folder of this session's own:
@@ -25,31 +37,25 @@ else:
 # MuJoCo Warp's compiled kernels (the warp rollout backend) in the same session folder
 os.environ["WARP_CACHE_PATH"] = os.path.join(os.environ["JAXPLAN_CACHE_DIR"], "warp")
 
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-import jaxplan  # noqa: E402
-from jaxplan import program_store  # noqa: E402
+# jax and jaxplan are imported by the processes that run tests (``pytest_configure``), not by
+# pytest-xdist's controller, which runs none: it would hold their 0.2 GiB beside the workers
+# for the whole suite.
 
 # The suite runs on pytest-xdist workers (pyproject's addopts: ``-n auto --dist loadgroup``),
 # each test file whole on one worker (its module fixtures are built once). The files whose
 # compiled programs peak highest in memory share one group (``PEAK_MEMORY_FILES``: one worker,
 # one after the other), so that their peaks never add up. The files are handed out in the order
-# of ``SCHEDULE``, the others after them: the long ones first, so that the workers end
-# together (the peak-memory group first; then the files
-# that plan nothing: MJX's rollout, the collision kernel), the short ones last. Timings per
+# of ``SCHEDULE_FIRST``, ``SCHEDULE``, the others, ``SCHEDULE_LAST``: the long ones first, so
+# that the workers end together (the peak-memory group first; then the files that plan
+# nothing: the Warp and MJX rollouts, Warp's the lighter beside the pipeline's first plans; the
+# collision kernel), the short ones last. Timings per
 # file: ``--durations=0``; the suite's time and memory: ``scripts/bench_suite.py``.
 SCHEDULE = (
     "test_pipeline.py",
-    "test_rollout.py",
     "test_rollout_warp.py",
+    "test_rollout.py",
     "test_collision.py",
     "test_kinematics.py",
-    "test_sharding.py",
     "test_batch.py",
     "test_grasp_speed.py",
     "test_cli.py",
@@ -57,12 +63,38 @@ SCHEDULE = (
     "test_viewer.py",
     "test_render.py",
 )
-PEAK_MEMORY_FILES = frozenset({"test_pipeline.py", "test_solver.py", "test_timing.py"})
+SCHEDULE_FIRST = ("test_batch_ray.py", "test_rollout_mjx.py")
+"""Handed out before every other file, each with an ``alone`` test: the Ray test (a cluster of
+two planner processes) and MJX's compilation of the scene's step (1.9 GiB at its peak) run one
+after the other while the other workers are fresh, and every other file waits for them
+(``FileTurns``): beside workers that have imported and compiled nothing yet, not beside a
+planner or the 0.7-1.3 GiB that a worker keeps after a dozen files (imports, heap it does not
+give back)."""
+SCHEDULE_LAST = ("test_sharding.py",)
+"""After every other file: the sharding test's child process (1 GB) runs last in the
+peak-memory group, once that worker's planners are released, beside the other worker's short
+files."""
+PEAK_MEMORY_FILES = frozenset(
+    {"test_pipeline.py", "test_solver.py", "test_timing.py", "test_sharding.py"}
+)
 WORKERS_AT_MOST = 4
 WORKER_MEMORY_BYTES = 4 << 30
 
 
+def _runs_tests(config) -> bool:
+    """Whether this process runs tests: a pytest-xdist worker, or pytest without workers (not
+    the controller of ``-n N``)."""
+    if hasattr(config, "workerinput"):
+        return True
+    workers = config.getoption("numprocesses", default=None)
+    return not workers or config.getoption("dist", default="no") == "no"
+
+
 def pytest_configure(config):
+    if _runs_tests(config):
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
     config.addinivalue_line(
         "markers",
         "alone: the test runs while no test file runs on another pytest-xdist worker (a test "
@@ -70,13 +102,21 @@ def pytest_configure(config):
     )
 
 
+@pytest.hookimpl(trylast=True)  # after ``-k``/``-m`` have deselected theirs
 def pytest_collection_modifyitems(config, items):
     rank = {name: i for i, name in enumerate(SCHEDULE)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files stay whole
+    rank.update({name: -len(SCHEDULE_FIRST) + i for i, name in enumerate(SCHEDULE_FIRST)})
+    rank.update({name: len(SCHEDULE) + 1 + i for i, name in enumerate(SCHEDULE_LAST)})
+    items.sort(key=lambda item: rank.get(item.path.name, len(SCHEDULE)))  # stable: files whole
     for item in items:
         name = item.path.name
         group = "peak-memory" if name in PEAK_MEMORY_FILES else name
         item.add_marker(pytest.mark.xdist_group(name=group))
+    _TURNS.first_files = {
+        item.path.name
+        for item in items
+        if item.path.name in SCHEDULE_FIRST and item.get_closest_marker("alone")
+    }
 
 
 def _available_memory() -> int:
@@ -104,6 +144,19 @@ def pytest_xdist_auto_num_workers(config):
     return max(1, min(cores or 1, WORKERS_AT_MOST, _available_memory() // WORKER_MEMORY_BYTES))
 
 
+def _status_megabytes(field: str) -> int:
+    """A memory field of this process's ``/proc/self/status`` (``VmRSS``, ``VmHWM``) in MiB;
+    0 where there is none (not Linux)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) // 1024
+    except OSError:
+        pass
+    return 0
+
+
 def _return_freed_memory() -> None:
     """Give the heap's free pages back to the system (glibc's ``malloc_trim``; elsewhere a
     no-op)."""
@@ -117,6 +170,10 @@ def _release_compiled_programs() -> None:
     """Drop the programs this process compiled (jit's caches, the program store's loaded
     programs) and return their memory: a later call loads them from this session's persistent
     compilation cache (a load, not a compilation)."""
+    import jax
+
+    from jaxplan import program_store
+
     jax.clear_caches()
     program_store.forget()
     gc.collect()
@@ -130,6 +187,22 @@ def release_compiled_programs():
     came in, 15adc23's README: the largest process 3.2 GB at most, 5.8 GB before)."""
     yield
     _release_compiled_programs()
+
+
+RELEASE_ABOVE_MB = 1536
+"""A test process holding more than this (MiB resident) after a test releases its compiled
+programs then, not only when its file ends: a file whose tests each compile programs of their
+own (the pipeline's: other configurations, other scenes) would otherwise hold them all, and
+the next test's compilation (0.6 GiB for a new planner) comes on top."""
+
+
+@pytest.fixture(autouse=True)
+def release_compiled_programs_above_the_cap():
+    """After each test, its process's programs released if it holds more than
+    ``RELEASE_ABOVE_MB`` (Linux's ``VmRSS``; elsewhere never)."""
+    yield
+    if _status_megabytes("VmRSS") > RELEASE_ABOVE_MB:
+        _release_compiled_programs()
 
 
 @pytest.fixture
@@ -147,17 +220,26 @@ class FileTurns:
     lets none start until its own file ends: the processes it starts then run beside idle
     workers that hold no compiled programs, not beside a worker's planner (in the suite's run
     of ``scripts/bench_suite.py``, the Ray test took 31 s alone against 86 s beside another
-    file, and the suite's peak came down from 5.50 to 4.63 GiB: README). Two locks in the session's
-    folder, shared by the workers: the running files' lock, and a gate that the alone test
-    holds, so that new files cannot keep it waiting. One process (``-n 0``): no locks."""
+    file, and the suite's peak came down from 5.50 to 4.63 GiB: README). Two locks in the
+    session's folder, shared by the workers: the running files' lock, and a gate that the alone
+    test holds, so that new files cannot keep it waiting. The session's first files
+    (``first_files``: those of ``SCHEDULE_FIRST`` with an alone test) run before any other:
+    another file waits until each has ended (a mark file each; at most ``FIRST_TIMEOUT_S``),
+    so that no file started at the same moment on another worker comes before them. One process
+    (``-n 0``): no locks."""
 
-    def __init__(self):
+    FIRST_TIMEOUT_S = 900.0
+
+    def __init__(self, first_files=()):
         self.files = None
         self.module = None
+        self.first_files = set(first_files)
+        self.first_ended = False
 
     @staticmethod
     def path(name: str) -> str:
-        """The file of lock ``name`` (``gate`` or ``running``) in the session's folder."""
+        """The file of lock ``name`` (``gate``, ``running``) or of a first file's end mark
+        (``ended.test_x.py``) in the session's folder."""
         return os.path.join(os.environ["JAXPLAN_TEST_SESSION_CACHE"], f"tests.{name}")
 
     def _lock(self, name: str):
@@ -165,7 +247,17 @@ class FileTurns:
             self.files = {n: open(self.path(n), "a") for n in ("gate", "running")}
         return self.files[name]
 
-    def begin(self, module, alone: bool) -> None:
+    def _wait_for_the_first_files(self) -> None:
+        deadline = time.monotonic() + self.FIRST_TIMEOUT_S
+        while time.monotonic() < deadline and not all(
+            os.path.exists(self.path(f"ended.{name}")) for name in self.first_files
+        ):
+            time.sleep(0.1)
+        self.first_ended = True  # (or given up on): no more waiting
+
+    def begin(self, module, alone: bool, name: str = "") -> None:
+        if self.first_files and not self.first_ended and name not in self.first_files:
+            self._wait_for_the_first_files()
         if module is not self.module:
             self.module = module
             fcntl.flock(self._lock("gate"), fcntl.LOCK_SH)
@@ -178,9 +270,11 @@ class FileTurns:
             fcntl.flock(self._lock("gate"), fcntl.LOCK_EX)
             fcntl.flock(self._lock("running"), fcntl.LOCK_EX)
 
-    def end(self, module, next_module) -> None:
+    def end(self, module, next_module, name: str = "") -> None:
         if next_module is not module:
             self.module = None
+            if name in self.first_files:
+                open(self.path(f"ended.{name}"), "a").close()
             fcntl.flock(self._lock("running"), fcntl.LOCK_UN)
             fcntl.flock(self._lock("gate"), fcntl.LOCK_UN)
 
@@ -197,22 +291,71 @@ def pytest_sessionfinish(session, exitstatus):
     _TURNS.close()
 
 
+class FileMemoryLog:
+    """With ``JAXPLAN_TEST_MEMORY_LOG`` set (``scripts/bench_suite.py`` sets it), a JSON line per
+    test file appended to that file: the worker, the file, its start and end times, this
+    process's resident memory when it started, its peak while it ran (Linux's ``VmHWM``, reset
+    at the file's start) and what was left after its programs were released: which files make
+    the suite's memory peaks, and what each leaves behind. Linux only; otherwise nothing."""
+
+    def __init__(self):
+        self.path = os.environ.get("JAXPLAN_TEST_MEMORY_LOG")
+        self.started = None
+
+    def begin(self, module) -> None:
+        if not self.path or (self.started and self.started[0] is module):
+            return
+        try:
+            with open("/proc/self/clear_refs", "w") as refs:
+                refs.write("5")  # VmHWM from here
+            self.started = (module, time.time(), _status_megabytes("VmRSS"))
+        except OSError:
+            self.path = None
+
+    def end(self, module, next_module) -> None:
+        if not self.path or next_module is module or not self.started:
+            return
+        _, start, resident = self.started
+        self.started = None
+        record = {
+            "worker": os.environ.get("PYTEST_XDIST_WORKER", "main"),
+            "file": os.path.basename(module.__file__),
+            "start": start,
+            "end": time.time(),
+            "start_mb": resident,
+            "peak_mb": _status_megabytes("VmHWM"),
+            "end_mb": _status_megabytes("VmRSS"),
+        }
+        with open(self.path, "a") as log:
+            log.write(json.dumps(record) + "\n")
+
+
+_MEMORY_LOG = FileMemoryLog()
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     """Every test's setup, call and teardown (its file's fixtures built or torn down with it)
-    in its file's turn (``FileTurns``)."""
-    if "PYTEST_XDIST_WORKER" not in os.environ:
-        yield
-        return
-    _TURNS.begin(item.module, alone=item.get_closest_marker("alone") is not None)
+    in its file's turn (``FileTurns``), and each file's memory logged (``FileMemoryLog``)."""
+    next_module = nextitem.module if nextitem is not None else None
+    workers = "PYTEST_XDIST_WORKER" in os.environ
+    if workers:
+        _TURNS.begin(
+            item.module, alone=item.get_closest_marker("alone") is not None, name=item.path.name
+        )
+    _MEMORY_LOG.begin(item.module)
     try:
         yield
     finally:
-        _TURNS.end(item.module, nextitem.module if nextitem is not None else None)
+        _MEMORY_LOG.end(item.module, next_module)
+        if workers:
+            _TURNS.end(item.module, next_module, name=item.path.name)
 
 
 @pytest.fixture(scope="session")
 def scene() -> jaxplan.Scene:
+    import jaxplan
+
     return jaxplan.default_scene()
 
 
@@ -242,4 +385,6 @@ open fingers off that short segment into a neighbouring soup can
 
 def random_configurations(robot: jaxplan.Robot, count: int, seed: int = 0) -> np.ndarray:
     """In-limit configurations of the planning joints; the unlimited base within a few metres."""
+    import jaxplan
+
     return jaxplan.sample_configurations(robot, count, seed)

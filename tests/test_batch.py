@@ -1,94 +1,52 @@
 """``jaxplan batch``: task files planned in chunks through ``plan_many``, plan files and
-summaries, resumption, one task's exception as that task's failure, the progress bar, and the
-Ray engine on a local cluster of 2 CPU workers giving the same plans as one process.
+summaries, resumption, one task's exception as that task's failure, the progress bar (the Ray
+engine: ``tests/test_batch_ray.py``).
 
 Every plan here has 2 seeds and no simulation, and every chunk 2 tasks, so that the solver
-compiles for one shape only."""
+compiles for one shape only (``tests/batch_tasks.py``)."""
 
-import argparse
-import dataclasses
 import io
 import json
 import shutil
 import subprocess
 import sys
-import warnings
 
 import numpy as np
 import pytest
+from batch_tasks import (
+    BATCH,
+    CONFIG,
+    OPTIONS,
+    SEEDS,
+    assert_same_plans,
+    batch_command,
+    batch_parser,
+    plan_first_tasks,
+    read_plan,
+    write_random_tasks,
+)
 
 from jaxplan import pipeline, plan_file
 from jaxplan.batch import (
     SUMMARY_COLUMNS,
     BatchProgress,
-    LocalEngine,
-    RayEngine,
-    add_batch_command,
     failure_reason,
     make_chunks,
     run_batch,
     structure_key,
 )
-from jaxplan.command_line import add_command
-from jaxplan.config import PlanConfig, ProblemConfig
+from jaxplan.config import ProblemConfig
 from jaxplan.experiments import read_csv
 from jaxplan.pipeline import plan_many
 from jaxplan.scenarios import random_scene
 from jaxplan.task import resolve_task
 from jaxplan.task_file import TaskFileError, build_scene, read_tasks, task_record, write_tasks
 
-SEEDS, BATCH = 2, 2
-CONFIG = PlanConfig().replace(simulate=False)
-OPTIONS = ["--seeds", str(SEEDS), "--no-simulate", "--batch-size", str(BATCH), "-q"]
-INSIDE_THE_TABLE = [0.85, 0.0, 0.385]  # the table top spans z 0.37-0.40 about x 0.85
-
-
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="jaxplan")
-    add_batch_command(parser.add_subparsers(dest="command", required=True), add_command)
-    return parser
-
-
-def _batch(*args: str) -> int:
-    parsed = _parser().parse_args(["batch", *map(str, args)])
-    return parsed.func(parsed)
-
-
-def _write_random_tasks(folder, seeds, scene, name="random.jsonl", **settings):
-    records = [task_record(random_scene(i, scene), name=f"r{i}", **settings) for i in seeds]
-    return write_tasks(folder / name, records)
-
-
-def _plan(out, name) -> dict:
-    return json.loads((out / name / "plan.json").read_text())
-
-
-def _same_plans(a: dict, b: dict, atol: float = 0.0) -> None:
-    assert a["status"] == b["status"] and a["best_seed"] == b["best_seed"]
-    assert [s["status"] for s in a["seeds"]] == [s["status"] for s in b["seeds"]]
-    np.testing.assert_allclose(
-        np.array([s["waypoints"] for s in a["seeds"]], dtype=float),
-        np.array([s["waypoints"] for s in b["seeds"]], dtype=float),
-        atol=atol,
-        rtol=0,
-    )
-
 
 @pytest.fixture(scope="module")
 def first_run(tmp_path_factory, scene):
-    """Three randomised tasks and one whose place target lies inside the table (chunks
-    [r1, r2] and [r4, unplaceable]: r4 and a copy), planned through the command's function."""
-    folder = tmp_path_factory.mktemp("batch")
-    tasks = folder / "tasks"
-    tasks.mkdir()
-    _write_random_tasks(tasks, (1, 2, 4), scene)
-    write_tasks(
-        tasks / "unplaceable.json",
-        [{"schema_version": 1, "place_target": {"position": INSIDE_THE_TABLE}}],
-    )
-    out = folder / "out"
-    code = _batch(tasks, "--out", out, *OPTIONS)
-    return tasks, out, code
+    """``plan_first_tasks``: four tasks in two chunks, planned through the command."""
+    return plan_first_tasks(tmp_path_factory.mktemp("batch"), scene)
 
 
 def test_the_batch_writes_every_plan_and_the_summaries(first_run):
@@ -104,7 +62,7 @@ def test_the_batch_writes_every_plan_and_the_summaries(first_run):
     assert "SceneError" in bad["reason"] and "inside obstacle 'table_top'" in bad["reason"]
     assert not (out / "unplaceable").exists()
     for name in ("r1", "r2", "r4"):
-        record = _plan(out, name)
+        record = read_plan(out, name)
         plan_file.validate(record)  # the plan file's own schema
         row = rows[name]
         assert row["status"] == record["status"] and row["mode"] == "one-step"
@@ -137,7 +95,7 @@ def test_the_batch_plans_what_plan_many_plans(first_run, scene):
     direct = plan_many([random_scene(i, scene) for i in (1, 2)], num_seeds=SEEDS, config=CONFIG)
     for i, plan in zip((1, 2), direct, strict=True):
         record = plan_file.plan_record(plan, random_scene(i, scene), out / f"r{i}")
-        _same_plans(_plan(out, f"r{i}"), record, atol=1e-12)
+        assert_same_plans(read_plan(out, f"r{i}"), record, atol=1e-12)
 
 
 def test_a_rerun_plans_nothing_done_and_a_changed_task_again(first_run, tmp_path, scene):
@@ -146,7 +104,7 @@ def test_a_rerun_plans_nothing_done_and_a_changed_task_again(first_run, tmp_path
     shutil.copytree(tasks_0, tasks)
     shutil.copytree(out_0, out)
     before = {n: (out / n / "plan.json").read_bytes() for n in ("r1", "r2", "r4")}
-    assert _batch(tasks, "--out", out, *OPTIONS) == 1
+    assert batch_command(tasks, "--out", out, *OPTIONS) == 1
     summary = json.loads((out / "summary.json").read_text())
     assert summary["counts"]["resumed"] == 3
     assert summary["run"]["planned"] == 1  # only the failed task is tried again
@@ -157,13 +115,13 @@ def test_a_rerun_plans_nothing_done_and_a_changed_task_again(first_run, tmp_path
     for record in records[1:]:
         record["key"] = 5
     write_tasks(tasks / "random.jsonl", records)
-    _batch(tasks, "--out", out, *OPTIONS)
+    batch_command(tasks, "--out", out, *OPTIONS)
     summary = json.loads((out / "summary.json").read_text())
     rows = {r["task"]: r for r in summary["tasks"]}
     assert rows["r1"]["resumed"] and not rows["r2"]["resumed"] and not rows["r4"]["resumed"]
     assert (out / "r1" / "plan.json").read_bytes() == before["r1"]
     for name in ("r2", "r4"):
-        record = _plan(out, name)
+        record = read_plan(out, name)
         assert record["batch"]["settings"]["key"] == 5 and record["batch"]["chunk_tasks"] == 2
 
 
@@ -176,7 +134,7 @@ class _InterruptAtSecondSolve(BatchProgress):
 
 
 def test_an_interrupted_run_keeps_what_is_done_and_resumes(tmp_path, scene):
-    specs = read_tasks([_write_random_tasks(tmp_path, (4, 5, 6, 7), scene)])
+    specs = read_tasks([write_random_tasks(tmp_path, (4, 5, 6, 7), scene)])
     out = tmp_path / "out"
     options = dict(num_seeds=SEEDS, batch_size=BATCH, config=CONFIG)
     with pytest.raises(KeyboardInterrupt):
@@ -217,7 +175,9 @@ def test_an_exception_is_the_failure_of_its_task_only(tmp_path, scene, monkeypat
     assert rows["raises"]["reason"] == "RuntimeError: boom from the test's planner"
     assert not (out / "raises").exists()
     assert rows["r1"]["status"] in ("success", "infeasible")
-    _same_plans(_plan(out, "r1"), _plan(first_run[1], "r1"), atol=1e-6)  # its chunk-mate differs
+    assert_same_plans(
+        read_plan(out, "r1"), read_plan(first_run[1], "r1"), atol=1e-6
+    )  # its chunk-mate differs
 
 
 def test_bad_task_files_fail_before_any_planning(tmp_path, monkeypatch):
@@ -228,10 +188,10 @@ def test_bad_task_files_fail_before_any_planning(tmp_path, monkeypatch):
     (tmp_path / "good.json").write_text('{"schema_version": 1}')
     (tmp_path / "bad.json").write_text('{"schema_version": 1, "mode": "onestep"}')
     with pytest.raises(TaskFileError, match=r"bad\.json: field 'mode' is 'onestep'; valid choices"):
-        _batch(tmp_path, "--out", tmp_path / "out", *OPTIONS)
+        batch_command(tmp_path, "--out", tmp_path / "out", *OPTIONS)
     (tmp_path / "bad.json").write_text('{"schema_version": 1, "pick_object": "cup"}')
     with pytest.raises(TaskFileError, match="'pick_object' is 'cup'; valid choices"):
-        _batch(tmp_path, "--out", tmp_path / "out", *OPTIONS)
+        batch_command(tmp_path, "--out", tmp_path / "out", *OPTIONS)
     assert not list((tmp_path / "out").glob("*/plan.json"))
 
 
@@ -331,66 +291,5 @@ def test_the_command_help_imports_nothing_heavy():
     assert result.stdout.strip().endswith("[]")
     for text in ("examples:", "--batch-size N", "(default: 16)", "--ray ADDRESS", "--out DIR"):
         assert text in result.stdout, text
-    parsed = _parser().parse_args(["batch", "t.jsonl", "--out", "o"])
+    parsed = batch_parser().parse_args(["batch", "t.jsonl", "--out", "o"])
     assert parsed.func is not None and "resume" in parsed.interrupted
-
-
-@pytest.mark.alone
-def test_ray_on_two_local_workers_gives_the_same_plans(first_run, planner_released, tmp_path):
-    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install -e '.[cluster]')")
-    tasks, out_local, _ = first_run
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # JAX's warning that ray.init forks its processes
-        try:
-            ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-        except Exception as err:  # only the sandbox's refusal to start Ray skips the test
-            pytest.skip(f"Ray cannot start here: {type(err).__name__}: {err}")
-    told = []
-
-    class Recorded(BatchProgress):
-        def __call__(self, phase, message=""):
-            told.append((phase, message))
-
-    try:
-        engine = RayEngine(workers=2)
-        out = tmp_path / "out"
-        specs = read_tasks([tasks])
-        summary = run_batch(
-            specs, out, num_seeds=SEEDS, batch_size=BATCH, config=CONFIG, engine=engine,
-            progress=Recorded(len(specs), quiet=True),
-        )  # fmt: skip
-    finally:
-        ray.shutdown()
-    # the progress bar's phases come from the engine: the actors started, the chunks left
-    assert ("start", "2 Ray worker(s), each compiling its planner") in told
-    assert any(phase == "solve" and "left on 2 Ray worker(s)" in text for phase, text in told)
-    local = json.loads((out_local / "summary.json").read_text())
-    assert summary["options"]["engine"] == "ray" and summary["options"]["workers"] == 2
-    rows = [
-        dataclasses.asdict(_Row(**{k: r[k] for k in _Row.__annotations__}))
-        for r in summary["tasks"]
-    ]
-    want = [
-        dataclasses.asdict(_Row(**{k: r[k] for k in _Row.__annotations__})) for r in local["tasks"]
-    ]
-    assert rows == want
-    workers = set()
-    for name in ("r1", "r2", "r4"):
-        ray_record, local_record = _plan(out, name), _plan(out_local, name)
-        _same_plans(ray_record, local_record)
-        assert ray_record["batch"]["key"] == local_record["batch"]["key"]
-        workers.add(ray_record["batch"]["worker"])
-    assert len(workers) == 2  # the two chunks went to the two actors
-    assert LocalEngine().describe() == {"engine": "local"}
-
-
-@dataclasses.dataclass
-class _Row:
-    """The summary row fields that do not depend on timing."""
-
-    task: str
-    status: str
-    success: bool
-    reason: str | None
-    path_length: float | None
-    chunk_tasks: int | None

@@ -1,6 +1,6 @@
 """Simulated execution: the timed execution plan, the C backend against MuJoCo stepped from Python,
-MJX against C, and the verdicts (an executable pick-and-place, a trajectory through the table, a
-grasp too fast to hold the object, one-step against two-step).
+and the verdicts (an executable pick-and-place, a trajectory through the table, a grasp too fast
+to hold the object, one-step against two-step); MJX against C: ``tests/test_rollout_mjx.py``.
 
 The trajectories are ``tests/data/rollout_plans.json`` (made by
 ``tests/data/make_rollout_fixture.py`` from the planner's output, with a straight final approach).
@@ -308,21 +308,3 @@ def test_one_step_beats_two_step(robot, sim, waypoints, two_step, two_step_c):
 def test_unknown_backend(scene, two_step):
     with pytest.raises(jaxplan.ConfigurationError, match="valid choices: c, mjx, warp"):
         rollout.simulate(scene, two_step, "bullet")
-
-
-# --------------------------------------------------------------------------- MJX
-
-
-def test_mjx_agrees_with_c_on_the_default_scene(sim, two_step, two_step_c):
-    """The whole two-step pick-and-place in MJX (float64): the same verdict, the object's final
-    pose within 1 cm and 0.05 rad, tracking errors within 1 mm."""
-    mjx = rollout.run(sim, two_step, "mjx")
-    (v_c,) = rollout.judge(sim, two_step, two_step_c)
-    (v_mjx,) = rollout.judge(sim, two_step, mjx)
-    assert v_mjx.executable == v_c.executable, (v_c.reasons, v_mjx.reasons)
-    assert v_mjx.reasons == v_c.reasons
-    np.testing.assert_allclose(mjx.object_qpos[0, :3], two_step_c.object_qpos[0, :3], atol=0.01)
-    q_c, q_m = two_step_c.object_qpos[0, 3:], mjx.object_qpos[0, 3:]
-    assert 2 * np.arccos(min(1.0, abs(float(q_c @ q_m)))) < 0.05
-    np.testing.assert_allclose(mjx.tracking_error, two_step_c.tracking_error, atol=1e-3)
-    np.testing.assert_array_equal(mjx.first_contact_tick, two_step_c.first_contact_tick)

@@ -1,6 +1,6 @@
 """The suite's own turns among pytest-xdist workers (``conftest.FileTurns``): an ``alone`` test
 waits for the file running on another worker to end and holds off the files that would start
-while it runs. Each ``FileTurns`` opens the locks anew, so threads stand in for workers (flock
+while it runs; the session's first files run before any other. Each ``FileTurns`` opens the locks anew, so threads stand in for workers (flock
 locks belong to the open file, not the process)."""
 
 import fcntl
@@ -58,4 +58,47 @@ def test_an_alone_test_waits_for_the_running_file_and_holds_off_new_ones(tmp_pat
         assert not thread.is_alive()
     assert events == ["a runs", "a ends", "b alone", "b ends", "c runs"]
     for turns in (running, alone, later):
+        turns.close()
+
+
+def test_the_first_files_run_before_any_other_file(tmp_path, monkeypatch):
+    """Two first files on two workers, one after the other (both alone), and a third worker's
+    file, begun before either, after both."""
+    monkeypatch.setenv("JAXPLAN_TEST_SESSION_CACHE", str(tmp_path))
+    events, record = [], threading.Lock()
+
+    def log(event):
+        with record:
+            events.append(event)
+
+    first = {"test_y.py", "test_z.py"}
+    other, one, two = (FileTurns(first) for _ in range(3))
+
+    def run(turns, name, alone):
+        turns.begin(name, alone=alone, name=name)
+        log(f"{name} starts")
+        time.sleep(0.1)
+        log(f"{name} ends")
+        turns.end(name, None, name=name)
+
+    threads = [threading.Thread(target=run, args=(other, "test_a.py", False))]
+    threads[0].start()  # the other worker is first to begin
+    time.sleep(0.2)  # time for its file to run, were it let through
+    threads += [
+        threading.Thread(target=run, args=(t, n, True))
+        for t, n in ((one, "test_y.py"), (two, "test_z.py"))
+    ]
+    for thread in threads[1:]:
+        thread.start()
+    for thread in threads:
+        thread.join(10.0)
+        assert not thread.is_alive()
+    assert events[-2:] == ["test_a.py starts", "test_a.py ends"]
+    firsts = events[:4]  # one after the other, in either order
+    assert (
+        firsts[0].split()[0] == firsts[1].split()[0]
+        and firsts[2].split()[0] == firsts[3].split()[0]
+    )
+    assert {e.split()[0] for e in firsts} == first
+    for turns in (other, one, two):
         turns.close()
