@@ -6,8 +6,9 @@ Records the wall time, pytest's exit status and summary line, the peak of the su
 memory with the processes that made it up at that moment, and the largest single process (what
 ``/usr/bin/time -v`` reports as its maximum resident set size), and a timeline of the summed
 memory (a point every ``--timeline-every`` seconds, with the largest processes at that moment:
-where the suite's other peaks lie). Linux only (``/proc``). Run from
-the repository root, nothing else running::
+where the suite's other peaks lie), and each test file's worker, times and memory (at its start,
+its peak, what its released programs left: ``tests/conftest.py``'s ``FileMemoryLog``). Linux
+only (``/proc``). Run from the repository root, nothing else running::
 
     python3 scripts/bench_suite.py                       # the suite as configured (-n auto)
     python3 scripts/bench_suite.py --out results/bench_suite_serial.json -- -n 0
@@ -16,6 +17,7 @@ the repository root, nothing else running::
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import subprocess
@@ -89,8 +91,10 @@ def main() -> None:
         )
     command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args.pytest_args]
     log = tempfile.TemporaryFile(mode="w+")
-    start = time.perf_counter()
-    proc = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, text=True)
+    file_log = tempfile.NamedTemporaryFile(mode="r", suffix=".jsonl")
+    env = dict(os.environ, JAXPLAN_TEST_MEMORY_LOG=file_log.name)  # tests/conftest.py writes it
+    start, epoch = time.perf_counter(), time.time()
+    proc = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, text=True, env=env)
     peak_total, peak_at, peak_processes, peak_single, samples = 0, 0.0, [], 0, 0
     timeline, next_point = [], 0.0
     while proc.poll() is None:
@@ -119,6 +123,10 @@ def main() -> None:
     sys.stdout.write(text[-20000:])
     lines = text.strip().splitlines()
     summary = next((line for line in reversed(lines) if " in " in line and "passed" in line), "")
+    files = [json.loads(line) for line in file_log.read().splitlines() if line.strip()]
+    for record in files:
+        record["start"], record["end"] = (round(record[k] - epoch, 1) for k in ("start", "end"))
+    files.sort(key=lambda record: record["start"])
     record = {
         "meta": run_metadata(),
         "settings": {
@@ -132,12 +140,19 @@ def main() -> None:
             "peak_total_resident_mb": round(peak_total / 2**20),
             "peak_at_s": peak_at,
             "peak_processes": peak_processes[:12],
+            "peak_files": [r["file"] for r in files if r["start"] <= peak_at <= r["end"]],
             "largest_process_mb": round(peak_single / 2**20),
             "samples": samples,
         },
         "timeline": {
             "columns": ["t_s", "total_resident_mb", "largest_processes_mb_and_command"],
             "points": timeline,
+        },
+        "files": {
+            "columns": "per test file: its worker, start and end [s], the worker's resident memory "
+            "at its start, its peak while it ran and what was left after its programs were "
+            "released [MiB]",
+            "records": files,
         },
     }
     write_json_atomic(args.out, record)
