@@ -218,9 +218,10 @@ class FileTurns:
     setup to its last test's teardown, where its programs are released) beside the other
     workers' files, and an ``alone`` test waits until no file is running on another worker and
     lets none start until its own file ends: the processes it starts then run beside idle
-    workers that hold no compiled programs, not beside a worker's planner (in the suite's run
+    workers that hold no compiled programs, not beside a worker's planner (in the suite's runs
     of ``scripts/bench_suite.py``, the Ray test took 31 s alone against 86 s beside another
-    file, and the suite's peak came down from 5.50 to 4.63 GiB: README). Two locks in the
+    file, and the suite's peak came down from 5.50 to 4.63 GiB: ``results/bench_suite_4cc6a37``
+    and ``results/bench_suite_54e0518``, ``.json`` and ``.log``). Two locks in the
     session's folder, shared by the workers: the running files' lock, and a gate that the alone
     test holds, so that new files cannot keep it waiting. The session's first files
     (``first_files``: those of ``SCHEDULE_FIRST`` with an alone test) run before any other:
