@@ -65,8 +65,8 @@ SCHEDULE = (
 )
 SCHEDULE_FIRST = ("test_batch_ray.py", "test_rollout_mjx.py")
 """Handed out before every other file, each with an ``alone`` test: the Ray test (a cluster of
-two planner processes) and MJX's compilation of the scene's step (1.9 GiB at its peak) run one
-after the other while the other workers are fresh, and every other file waits for them
+two planner processes) and MJX's compilation of the scene's step (2.4 GiB in its process) run
+one after the other while the other workers are fresh, and every other file waits for them
 (``FileTurns``): beside workers that have imported and compiled nothing yet, not beside a
 planner or the 0.7-1.3 GiB that a worker keeps after a dozen files (imports, heap it does not
 give back)."""
@@ -193,7 +193,7 @@ RELEASE_ABOVE_MB = 1536
 """A test process holding more than this (MiB resident) after a test releases its compiled
 programs then, not only when its file ends: a file whose tests each compile programs of their
 own (the pipeline's: other configurations, other scenes) would otherwise hold them all, and
-the next test's compilation (0.6 GiB for a new planner) comes on top."""
+the next test's compilation comes on top."""
 
 
 @pytest.fixture(autouse=True)

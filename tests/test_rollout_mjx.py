@@ -1,7 +1,7 @@
 """MJX against MuJoCo's C rollout on the whole two-step pick-and-place of the default scene
 (``tests/test_rollout.py``'s trajectory, ``tests/data/rollout_plans.json``).
 
-MJX's compilation of the scene's step is the suite's largest (about 1.9 GiB at its peak): the
+MJX's compilation of the scene's step is the suite's largest (its process peaks at 2.4 GiB): the
 file runs first and alone (``tests/conftest.py``: ``SCHEDULE_FIRST``, the ``alone`` marker),
 while the other worker is fresh."""
 

@@ -1,7 +1,8 @@
 """The suite's own turns among pytest-xdist workers (``conftest.FileTurns``): an ``alone`` test
 waits for the file running on another worker to end and holds off the files that would start
-while it runs; the session's first files run before any other. Each ``FileTurns`` opens the locks anew, so threads stand in for workers (flock
-locks belong to the open file, not the process)."""
+while it runs; the session's first files run before any other. Each ``FileTurns`` opens the
+locks anew, so threads stand in for workers (flock locks belong to the open file, not the
+process)."""
 
 import fcntl
 import threading
