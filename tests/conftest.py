@@ -37,9 +37,9 @@ else:
 # MuJoCo Warp's compiled kernels (the warp rollout backend) in the same session folder
 os.environ["WARP_CACHE_PATH"] = os.path.join(os.environ["JAXPLAN_CACHE_DIR"], "warp")
 
-# jax and jaxplan are imported by the processes that run tests (``pytest_configure``), not by
-# pytest-xdist's controller, which runs none: it would hold their 0.2 GiB beside the workers
-# for the whole suite.
+# jax is set up by the processes that run tests (``pytest_configure``) and jaxplan imported
+# inside the fixtures, not by pytest-xdist's controller, which runs none: it would hold their
+# 0.2 GiB beside the workers for the whole suite.
 
 # The suite runs on pytest-xdist workers (pyproject's addopts: ``-n auto --dist loadgroup``),
 # each test file whole on one worker (its module fixtures are built once). The files whose
@@ -303,20 +303,22 @@ class FileMemoryLog:
         self.path = os.environ.get("JAXPLAN_TEST_MEMORY_LOG")
         self.started = None
 
-    def begin(self, module) -> None:
-        if not self.path or (self.started and self.started[0] is module):
+    def begin(self) -> None:
+        """At each test's start: a file's first test (none started since the last file ended)
+        starts its record."""
+        if not self.path or self.started is not None:
             return
         try:
             with open("/proc/self/clear_refs", "w") as refs:
                 refs.write("5")  # VmHWM from here
-            self.started = (module, time.time(), _status_megabytes("VmRSS"))
+            self.started = (time.time(), _status_megabytes("VmRSS"))
         except OSError:
             self.path = None
 
     def end(self, module, next_module) -> None:
-        if not self.path or next_module is module or not self.started:
+        if not self.path or next_module is module or self.started is None:
             return
-        _, start, resident = self.started
+        start, resident = self.started
         self.started = None
         record = {
             "worker": os.environ.get("PYTEST_XDIST_WORKER", "main"),
@@ -344,7 +346,7 @@ def pytest_runtest_protocol(item, nextitem):
         _TURNS.begin(
             item.module, alone=item.get_closest_marker("alone") is not None, name=item.path.name
         )
-    _MEMORY_LOG.begin(item.module)
+    _MEMORY_LOG.begin()
     try:
         yield
     finally:
