@@ -112,11 +112,12 @@ def pytest_collection_modifyitems(config, items):
         name = item.path.name
         group = "peak-memory" if name in PEAK_MEMORY_FILES else name
         item.add_marker(pytest.mark.xdist_group(name=group))
-    _TURNS.first_files = {
+    chosen = {
         item.path.name
         for item in items
         if item.path.name in SCHEDULE_FIRST and item.get_closest_marker("alone")
     }
+    _TURNS.first_files = tuple(name for name in SCHEDULE_FIRST if name in chosen)
 
 
 def _available_memory() -> int:
@@ -224,17 +225,20 @@ class FileTurns:
     and ``results/bench_suite_54e0518``, ``.json`` and ``.log``). Two locks in the
     session's folder, shared by the workers: the running files' lock, and a gate that the alone
     test holds, so that new files cannot keep it waiting. The session's first files
-    (``first_files``: those of ``SCHEDULE_FIRST`` with an alone test) run before any other:
-    another file waits until each has ended (a mark file each; at most ``FIRST_TIMEOUT_S``),
-    so that no file started at the same moment on another worker comes before them. One process
-    (``-n 0``): no locks."""
+    (``first_files``: those of ``SCHEDULE_FIRST`` with an alone test, in its order) run before
+    any other, in their order: a first file waits until those before it have ended, another
+    file until all of them have (a mark file each; at most ``FIRST_TIMEOUT_S``), so that no file
+    started at the same moment on another worker comes before them (the Ray test first: its
+    cluster beside idle workers, which hold nothing yet; after MJX's comparison its worker held
+    0.75 GiB, and the suite's peak was 3.80 GiB against 3.68: ``results/bench_suite_mjx_first``
+    and ``results/bench_suite.json``). One process (``-n 0``): no locks."""
 
     FIRST_TIMEOUT_S = 900.0
 
     def __init__(self, first_files=()):
         self.files = None
         self.module = None
-        self.first_files = set(first_files)
+        self.first_files = tuple(first_files)
         self.first_ended = False
 
     @staticmethod
@@ -248,17 +252,20 @@ class FileTurns:
             self.files = {n: open(self.path(n), "a") for n in ("gate", "running")}
         return self.files[name]
 
-    def _wait_for_the_first_files(self) -> None:
+    def _wait_for_the_end_of(self, names) -> None:
         deadline = time.monotonic() + self.FIRST_TIMEOUT_S
         while time.monotonic() < deadline and not all(
-            os.path.exists(self.path(f"ended.{name}")) for name in self.first_files
+            os.path.exists(self.path(f"ended.{name}")) for name in names
         ):
             time.sleep(0.1)
-        self.first_ended = True  # (or given up on): no more waiting
 
     def begin(self, module, alone: bool, name: str = "") -> None:
-        if self.first_files and not self.first_ended and name not in self.first_files:
-            self._wait_for_the_first_files()
+        if self.first_files and not self.first_ended:
+            if name not in self.first_files:
+                self._wait_for_the_end_of(self.first_files)
+                self.first_ended = True  # (or given up on): no more waiting
+            elif module is not self.module:  # a first file's start: those before it ended
+                self._wait_for_the_end_of(self.first_files[: self.first_files.index(name)])
         if module is not self.module:
             self.module = module
             fcntl.flock(self._lock("gate"), fcntl.LOCK_SH)

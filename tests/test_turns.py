@@ -62,9 +62,9 @@ def test_an_alone_test_waits_for_the_running_file_and_holds_off_new_ones(tmp_pat
         turns.close()
 
 
-def test_the_first_files_run_before_any_other_file(tmp_path, monkeypatch):
-    """Two first files on two workers, one after the other (both alone), and a third worker's
-    file, begun before either, after both."""
+def test_the_first_files_run_before_any_other_file_in_their_order(tmp_path, monkeypatch):
+    """Two first files on two workers, one after the other in their order (both alone; the
+    second begun first), and a third worker's file, begun before either, after both."""
     monkeypatch.setenv("JAXPLAN_TEST_SESSION_CACHE", str(tmp_path))
     events, record = [], threading.Lock()
 
@@ -72,7 +72,7 @@ def test_the_first_files_run_before_any_other_file(tmp_path, monkeypatch):
         with record:
             events.append(event)
 
-    first = {"test_y.py", "test_z.py"}
+    first = ("test_z.py", "test_y.py")
     other, one, two = (FileTurns(first) for _ in range(3))
 
     def run(turns, name, alone):
@@ -89,17 +89,15 @@ def test_the_first_files_run_before_any_other_file(tmp_path, monkeypatch):
         threading.Thread(target=run, args=(t, n, True))
         for t, n in ((one, "test_y.py"), (two, "test_z.py"))
     ]
-    for thread in threads[1:]:
-        thread.start()
+    threads[1].start()  # the second first file begins before the first one
+    time.sleep(0.2)  # time for it to run, were it let through
+    threads[2].start()
     for thread in threads:
         thread.join(10.0)
         assert not thread.is_alive()
-    assert events[-2:] == ["test_a.py starts", "test_a.py ends"]
-    firsts = events[:4]  # one after the other, in either order
-    assert (
-        firsts[0].split()[0] == firsts[1].split()[0]
-        and firsts[2].split()[0] == firsts[3].split()[0]
-    )
-    assert {e.split()[0] for e in firsts} == first
+    assert events == [
+        "test_z.py starts", "test_z.py ends", "test_y.py starts", "test_y.py ends",
+        "test_a.py starts", "test_a.py ends",
+    ]  # fmt: skip
     for turns in (other, one, two):
         turns.close()
