@@ -383,20 +383,36 @@ def rounded_box_distance(
     return _rounded_box(rel, jnp.asarray(rot), jnp.asarray(half), radius)[0]
 
 
-def box_distance_and_gradient(
-    points: Float[Array, "P 3"], obstacles: Obstacles
-) -> tuple[Float[Array, "P O"], Float[Array, "P O 3"]]:
-    """Signed distance from points to every obstacle [m] (rounded boxes; planes: the height
-    above them) and its gradient w.r.t. the point, in closed form. The collision kernel's
-    distance: inactive obstacles are not masked here (see ``collision_check``)."""
+def _box_distance_and_gradient(points: Array, obstacles: Obstacles) -> tuple[Array, list]:
+    """``box_distance_and_gradient`` with the gradient as its three coordinates (P, O)."""
     rel = [points[:, None, i] - obstacles.center[None, :, i] for i in range(3)]
     rot = obstacles.rot[None]  # (1, O, 3, 3)
     d_box, g_box = _rounded_box(rel, rot, obstacles.half[None], obstacles.radius[None])
     normal = [rot[..., i, 2] for i in range(3)]  # planes: the third column
     plane = obstacles.is_plane[None]
     d = jnp.where(plane, _dot3(rel, normal), d_box)
-    g = [jnp.where(plane, normal[i], g_box[i]) for i in range(3)]
+    return d, [jnp.where(plane, normal[i], g_box[i]) for i in range(3)]
+
+
+def box_distance_and_gradient(
+    points: Float[Array, "P 3"], obstacles: Obstacles
+) -> tuple[Float[Array, "P O"], Float[Array, "P O 3"]]:
+    """Signed distance from points to every obstacle [m] (rounded boxes; planes: the height
+    above them) and its gradient w.r.t. the point, in closed form. The collision kernel's
+    distance: inactive obstacles are not masked here (see ``collision_check``)."""
+    d, g = _box_distance_and_gradient(points, obstacles)
     return d, jnp.stack(g, axis=-1)
+
+
+def box_distance_and_slopes(
+    points: Float[Array, "P 3"], obstacles: Obstacles, directions: list[Float[Array, "P 3"]]
+) -> tuple[Float[Array, "P O"], list[Float[Array, "P O"]]]:
+    """``box_distance_and_gradient``'s distance and, for each of ``directions`` (a vector per
+    point), the gradient dotted with it: the distance's slope along it. The gradient is dotted
+    where it is made, coordinate by coordinate, never stored (XLA fuses each output into one
+    elementwise loop; a stored (P, O, 3) gradient costs several times the distance)."""
+    d, g = _box_distance_and_gradient(points, obstacles)
+    return d, [_dot3(g, [v[:, None, i] for i in range(3)]) for v in directions]
 
 
 def point_obstacle_distance(
@@ -700,12 +716,14 @@ def _generalised_force(force: Array, point: Array, body: Array, pos, jv, jw) -> 
                for i in range(3))  # fmt: skip
 
 
-def _collision_terms(robot, check, q, margin, aux, budgets, allowance=None):
+def _collision_terms(robot, check, q, margin, aux, budgets, obstacle_clearance=None):
     """The rows of one configuration and, when ``budgets`` = (jacobian_rows, jacobian_pairs)
-    is given, their Jacobian (else None); ``allowance`` (S, O) is added to the margin of each
-    sphere against each obstacle (not its sphere pairs), a constant of the linearisation."""
+    is given, their Jacobian (else None); ``obstacle_clearance`` (S, O), if given, is the
+    clearance of each sphere to each obstacle that its hinge is taken of (not its sphere
+    pairs') in place of the configuration's own, a constant of the linearisation whose
+    gradient is taken to be the own clearance's (then the kernel computes the obstacle
+    distances of the Jacobian's rows alone)."""
     model, obstacles = check.spheres, check.obstacles
-    obstacle_margin = margin if allowance is None else margin + allowance
     aux = _aux(robot, aux)
     if budgets is not None:
         pos, rot, jv, jw = _body_jacobians(robot, q, aux)
@@ -715,15 +733,15 @@ def _collision_terms(robot, check, q, margin, aux, budgets, allowance=None):
     centres = sphere_centres(model, pos, rot)
     radius = model.radius
 
-    def hinges(own, partners, own_radius, own_margin, obstacle_mask, pair_mask):
+    def hinges(own, partners, own_radius, own_clearance, obstacle_mask, pair_mask):
         """Obstacle and pair hinges of some spheres, and what their gradients need."""
         d, grad, d_pair, u = _distances(centres, radius, obstacles, own, partners, own_radius)
-        h = jnp.where(obstacle_mask, hinge(d, own_margin), 0.0)
+        d = d if own_clearance is None else own_clearance
+        h = jnp.where(obstacle_mask, hinge(d, margin), 0.0)
         return grad, h, u, jnp.where(pair_mask, hinge(d_pair, margin), 0.0)
 
-    every = jnp.broadcast_to(obstacle_margin, (radius.shape[0], len(obstacles)))
     _, h, _, hp = hinges(
-        centres, model.partner, radius, every, check.obstacle_mask, check.pair_mask
+        centres, model.partner, radius, obstacle_clearance, check.obstacle_mask, check.pair_mask
     )
     rows = _safe_sqrt(jnp.sum(h**2, axis=1) + jnp.sum(hp**2, axis=1))
     if budgets is None:
@@ -733,7 +751,9 @@ def _collision_terms(robot, check, q, margin, aux, budgets, allowance=None):
     _, sel = jax.lax.top_k(rows, k)
     partners = model.partner[sel]
     obstacle_mask, pair_mask = check.obstacle_mask[sel], check.pair_mask[sel]
-    g, h, u, hp = hinges(centres[sel], partners, radius[sel], every[sel], obstacle_mask, pair_mask)
+    own_clearance = None if obstacle_clearance is None else obstacle_clearance[sel]
+    g, h, u, hp = hinges(centres[sel], partners, radius[sel], own_clearance, obstacle_mask,
+                         pair_mask)  # fmt: skip
     body = model.body
     a_vec = -jnp.sum(h[..., None] * g, axis=1)  # d(row^2 / 2)/d centre_s from obstacles
     grad = _generalised_force(a_vec, centres[sel], body[sel], *body_motion)
@@ -758,13 +778,13 @@ def collision_rows(
     q: Float[Array, " N"],
     margin: Float[Array, ""] | float,
     aux: Float[Array, " A"] | None = None,
-    allowance: Float[Array, " S"] | None = None,
+    obstacle_clearance: Float[Array, "S O"] | None = None,
 ) -> Float[Array, " S"]:
     """One row per sphere: ``sqrt`` of the summed squared hinges of its checked pairs (its
     obstacles and its partner slots); all zero iff every checked pair is clear by ``margin``
-    [m], and each sphere clear of each obstacle by ``margin`` plus their ``allowance`` (S, O)
-    if given."""
-    return _collision_terms(robot, check, q, margin, aux, None, allowance)[0]
+    [m]. ``obstacle_clearance`` (S, O), if given, is each sphere's clearance to each obstacle
+    to hinge (e.g. a lower bound on it along a path) in place of the configuration's own."""
+    return _collision_terms(robot, check, q, margin, aux, None, obstacle_clearance)[0]
 
 
 def collision_rows_and_jacobian(
@@ -775,7 +795,7 @@ def collision_rows_and_jacobian(
     jacobian_rows: int = 16,
     jacobian_pairs: int = 32,
     aux: Float[Array, " A"] | None = None,
-    allowance: Float[Array, " S"] | None = None,
+    obstacle_clearance: Float[Array, "S O"] | None = None,
 ) -> tuple[Float[Array, " S"], Float[Array, "S N"]]:
     """The rows and their Jacobian w.r.t. q, in closed form: each hinge's force (the distance
     gradient times the hinge) and its moment through the bodies' linear and angular Jacobians,
@@ -785,10 +805,11 @@ def collision_rows_and_jacobian(
     their obstacle hinges and their ``jacobian_pairs`` largest sphere-pair hinges: a row or
     hinge is zero, with zero gradient, unless its pair is within the margin, and few are at
     once, so this keeps the exact Gauss-Newton terms (exact while the budgets cover every
-    nonzero hinge) at a fraction of the cost. ``allowance``: as in ``collision_rows`` (held
-    constant: no Jacobian of its own)."""
+    nonzero hinge) at a fraction of the cost. ``obstacle_clearance``: as in
+    ``collision_rows``, held constant: its hinges' gradients are those of the configuration's
+    own clearances (a bound that moves with the configuration)."""
     budgets = (jacobian_rows, jacobian_pairs)
-    return _collision_terms(robot, check, q, margin, aux, budgets, allowance)
+    return _collision_terms(robot, check, q, margin, aux, budgets, obstacle_clearance)
 
 
 # --------------------------------------------------------------------------- reference path

@@ -81,7 +81,7 @@ class ProblemConfig:
     """Collision margin of the sphere model [m] (the spheres themselves are conservative)."""
     sweep: int = 1
     """1: the straight path of every sphere between neighbouring check points is kept clear of
-    the obstacles, by a lower bound on its clearance there (``jaxplan.problem.sweep_allowance``),
+    the obstacles, by a lower bound on its clearance there (``jaxplan.problem.swept_bound``),
     so that a large motion between check points cannot cut through an obstacle between them
     (on the harder varied tasks the verification found hand and carried object 0.2-1.6 mm into
     a neighbouring grocery after such a motion, the sphere model 4 cm deep between check points

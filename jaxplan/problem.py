@@ -38,7 +38,7 @@ from .collision import (
     RobotSpheres,
     SphereModel,
     SphereSet,
-    box_distance_and_gradient,
+    box_distance_and_slopes,
     checked_distances,
     collision_check,
     collision_rows,
@@ -77,7 +77,7 @@ class PlanningProblem:
     """Sphere pairs (the deepest ones among those rows') whose hinges enter that Jacobian."""
     sweep: int = _static()
     """1: the path between neighbouring check points is checked against the obstacles too
-    (``sweep_allowance``); 0: the check points alone. Static: with 0 the bound's work (the
+    (``swept_bound``); 0: the check points alone. Static: with 0 the bound's work (the
     clearances and their gradients at every check point and its neighbours) is left out of the
     compiled program, not computed and discarded."""
 
@@ -170,7 +170,7 @@ def build_problem(
         spheres: the robot's sphere model (``Scene.spheres``).
         pose_targets: ``(waypoint, position, rotation)`` palm targets, waypoints in 1..T.
         sweep: 1 checks the straight path of every sphere between neighbouring check points
-            against the obstacles, by a lower bound on its clearance (``sweep_allowance``);
+            against the obstacles, by a lower bound on its clearance (``swept_bound``);
             0 checks the check points alone.
         contacts: the task's contact rule (``jaxplan.contacts``): the pick object (an obstacle
             until it is carried; the hand may touch it on the final approach) and the supports
@@ -373,70 +373,93 @@ def tilt_row(robot: Robot, problem: PlanningProblem, q: Array, c: int | Array) -
     return TILT_LEVER * tilt_excess(robot, problem, q, c, TILT_SLACK_DEG)[None]
 
 
+def _lowest_on_chord(f_a: Array, g_a: Array, f_b: Array, g_b: Array) -> Array:
+    """A lower bound on a convex clearance along a chord from a (t = 0) to b (t = 1), from
+    its values ``f`` and its slopes ``g`` (d/dt) at both ends: the lowest point of the larger
+    of the two tangents, never above either end."""
+    crossing = (g_a < 0.0) & (g_b > 0.0)
+    t = jnp.clip((f_b - g_b - f_a) / jnp.where(crossing, g_a - g_b, -1.0), 0.0, 1.0)
+    low = jnp.where(crossing, f_a + g_a * t, jnp.where(g_a >= 0.0, f_a, f_b))
+    return jnp.minimum(low, jnp.minimum(f_a, f_b))
+
+
+def _chord_terms(robot: Robot, problem: PlanningProblem, Q: Array):
+    """Per check point, sphere and obstacle (C, S, O): the clearance ``f`` (unmasked), the
+    lower bounds on it along the chords to the check points before and after it (``f`` where
+    the neighbour does not check the pair), and whether the pair is checked there.
+
+    Written for XLA:CPU: every point of every check point flattened into one batch (no inner
+    vmap), each neighbour's clearance and slope computed again beside the check point's own
+    instead of gathered from a stored array, so that each output the caller takes is one
+    elementwise loop over the sphere centres."""
+    C = problem.num_checks
+    first = problem.check_before.index(-1)
+    configs = jnp.concatenate([problem.q_start[None], check_configurations(problem, Q)])
+    centres = jax.vmap(
+        lambda q: sphere_centres(problem.spheres, *fk_one(robot, q, robot.aux_default))
+    )(configs)  # (C + 1, S, 3), the start first
+    before = np.array([c + 1 for c in problem.check_before])
+    after = np.array([c + 1 for c in problem.check_after])
+    # the start checks what the first check point checks
+    mask_of = np.concatenate([[first], np.arange(C)])
+    masks = jax.vmap(lambda c: collision_check_at(problem, c).obstacle_mask)(jnp.arange(C))
+    x, x_before, x_after = centres[1:], centres[before], centres[after]
+    to_before, to_after = x_before - x, x_after - x
+    radius = problem.spheres.radius[None, :, None]
+
+    def distance_and_slopes(points, directions):
+        flat = lambda y: y.reshape(-1, 3)  # noqa: E731
+        d, slopes = box_distance_and_slopes(
+            flat(points), problem.obstacles, [flat(v) for v in directions]
+        )
+        shape = (*points.shape[:2], -1)
+        return d.reshape(shape) - radius, [g.reshape(shape) for g in slopes]
+
+    f, (g_before, g_after) = distance_and_slopes(x, [to_before, to_after])
+    # at the neighbour, the slope along the same chord towards its far end (the neighbour)
+    f_before, (h_before,) = distance_and_slopes(x_before, [to_before])
+    f_after, (h_after,) = distance_and_slopes(x_after, [to_after])
+    low_before = jnp.where(
+        masks[mask_of[before]], _lowest_on_chord(f, g_before, f_before, h_before), f
+    )
+    low_after = jnp.where(masks[mask_of[after]], _lowest_on_chord(f, g_after, f_after, h_after), f)
+    return f, low_before, low_after, masks
+
+
 def chord_bounds(robot: Robot, problem: PlanningProblem, Q: Array):
     """Per check point, sphere and obstacle: its clearance ``f`` (C, S, O), +inf where the
     pair is not checked there, and a lower bound on the clearance along the straight path of
     the sphere's centre to the check points before and after it along the path (the start,
-    with the first one's obstacles, before the first) (2, C, S, O) [m].
+    with the first one's obstacles, before the first) (2, C, S, O) [m], +inf where unchecked.
 
     An obstacle is convex, so the clearance is a convex function along a straight line and
     lies above its tangents at both ends: ``f(t) >= f_a + g_a t`` and ``f(t) >= f_b - g_b (1 -
     t)`` on the chord ``t`` in [0, 1] from a to b (``g`` the clearance gradient times the
     chord). The bound is the lowest point of the larger of the two: the clearance at an end
     where the motion leaves the obstacle or passes it parallel to its face, less where it
-    cuts past a corner between the ends."""
-    configs = jnp.concatenate([problem.q_start[None], check_configurations(problem, Q)])
-    first = problem.check_before.index(-1)
-    checks = jnp.concatenate([jnp.array([first]), jnp.arange(problem.num_checks)])
-    # the points along the path, the start (0) first: each one's neighbours before and after
-    before = np.array([0] + [c + 1 for c in problem.check_before])
-    after = np.array([first + 1] + [c + 1 for c in problem.check_after])
-    centres = jax.vmap(
-        lambda q: sphere_centres(problem.spheres, *fk_one(robot, q, robot.aux_default))
-    )(configs)  # (C + 1, S, 3)
-
-    def at(x, c, to_before, to_after):
-        # the clearance and its slopes along the chords to both neighbours: the gradient is
-        # dotted where it is made, never stored per pair
-        d, grad = box_distance_and_gradient(x, problem.obstacles)
-        mask = collision_check_at(problem, c).obstacle_mask
-        f = jnp.where(mask, d - problem.spheres.radius[:, None], jnp.inf)
-        slope = lambda v: jnp.einsum("soi,si->so", grad, v)  # noqa: E731
-        return f, slope(to_before), slope(to_after)
-
-    f, slope_before, slope_after = jax.vmap(at)(
-        centres, checks, centres[before] - centres, centres[after] - centres
-    )
-    near = np.stack([before[1:], after[1:]])  # (2, C): each check point's two neighbours
-    f_a, f_b = f[1:][None], f[near]
-    g_a = jnp.stack([slope_before[1:], slope_after[1:]])
-    # at the neighbour, along the same chord: the neighbour's slope back towards this point,
-    # negated (the last check point is its own successor: a chord of length 0, slope 0)
-    g_b = -jnp.stack([slope_after[near[0]], slope_before[near[1]]])
-    own = (near == np.arange(1, len(before))[None])[:, :, None, None]
-    g_b = jnp.where(own, 0.0, g_b)
-    crossing = (g_a < 0.0) & (g_b > 0.0)
-    t = jnp.clip((f_b - g_b - f_a) / jnp.where(crossing, g_a - g_b, -1.0), 0.0, 1.0)
-    low = jnp.where(crossing, f_a + g_a * t, jnp.where(g_a >= 0.0, f_a, f_b))
-    low = jnp.minimum(low, jnp.minimum(f_a, f_b))
-    # a neighbour that does not check the pair (the contact rule changes there) bounds nothing
-    low = jnp.where(jnp.isfinite(f_b), low, f_a)
-    return f[1:], low
+    cuts past a corner between the ends; a neighbour that does not check the pair (the contact
+    rule changes there) bounds nothing (the bound is the clearance itself)."""
+    f, low_before, low_after, masks = _chord_terms(robot, problem, Q)
+    checked = lambda y: jnp.where(masks, y, jnp.inf)  # noqa: E731
+    return checked(f), jnp.stack([checked(low_before), checked(low_after)])
 
 
-def sweep_allowance(robot: Robot, problem: PlanningProblem, Q: Array) -> Float[Array, "C S O"]:
-    """Per check point, sphere and obstacle: how much less clearance the straight path to its
-    neighbouring check points may have than the check point itself (``chord_bounds``) [m],
-    added to the margin of that pair there and held constant in the linearisation (no
-    gradient): the pair's hinge is then that of the path's lower bound, and a step that moves
-    the check point off the obstacle raises the bound with it. Zero where ``problem.sweep`` is
-    0."""
+def swept_bound(robot: Robot, problem: PlanningProblem, Q: Array) -> Float[Array, "C S O"] | None:
+    """Per check point, sphere and obstacle: the lower bound on their clearance along the
+    straight paths to both neighbouring check points (``chord_bounds``' two, the smaller) [m],
+    +inf where the pair is not checked; held constant in the linearisation (no gradient). The
+    solver's collision rows hinge it in place of the check point's own clearance, with the
+    own clearance's gradient: a step that moves the check point off the obstacle raises the
+    bound with it. None where ``problem.sweep`` is 0 (the rows hinge the check points' own
+    clearances)."""
     if not problem.sweep:
-        shape = (problem.num_checks, *problem.spheres.radius.shape, *problem.obstacles.radius.shape)
-        return jnp.zeros(shape, Q.dtype)
-    here, low = chord_bounds(robot, problem, jax.lax.stop_gradient(Q))
-    allowance = jnp.max(jnp.where(jnp.isfinite(here), here - low, 0.0), axis=0)
-    return jnp.maximum(allowance, 0.0)
+        return None
+    return _swept_bound(robot, problem, jax.lax.stop_gradient(Q))
+
+
+def _swept_bound(robot: Robot, problem: PlanningProblem, Q: Array) -> Array:
+    _, low_before, low_after, masks = _chord_terms(robot, problem, Q)
+    return jnp.where(masks, jnp.minimum(low_before, low_after), jnp.inf)
 
 
 def swept_clearance(robot: Robot, problem: PlanningProblem, Q: Array) -> Float[Array, ""]:
@@ -445,33 +468,33 @@ def swept_clearance(robot: Robot, problem: PlanningProblem, Q: Array) -> Float[A
     ``problem.sweep`` is 0."""
     if not problem.sweep:
         return jnp.asarray(jnp.inf, Q.dtype)
-    return jnp.min(chord_bounds(robot, problem, Q)[1])
+    return jnp.min(_swept_bound(robot, problem, Q))
 
 
 def collision_rows_at(
-    robot: Robot, problem: PlanningProblem, q: Array, c: int | Array, allowance=None
+    robot: Robot, problem: PlanningProblem, q: Array, c: int | Array, bound=None
 ) -> Array:
     """The constraint rows of check point ``c``: one per sphere (robot, then carried):
     sqrt(sum of squared hinges of its pairs), all zero iff every checked pair is clear by the
-    margin [m] (``collision.collision_rows``), against the obstacles by the margin plus the
-    pair's ``allowance`` (S, O) if given (``sweep_allowance`` at ``c``); then the tilt row
-    (``tilt_row``)."""
+    margin [m] (``collision.collision_rows``), against the obstacles the clearances ``bound``
+    (S, O) if given (``swept_bound`` at ``c``) instead of the check point's own; then the tilt
+    row (``tilt_row``)."""
     check = collision_check_at(problem, c)
-    rows = collision_rows(robot, check, q, problem.margin, allowance=allowance)
+    rows = collision_rows(robot, check, q, problem.margin, obstacle_clearance=bound)
     return jnp.concatenate([rows, tilt_row(robot, problem, q, c)])
 
 
 def collision_rows_and_jacobian_at(
-    robot: Robot, problem: PlanningProblem, q: Array, c, allowance=None
+    robot: Robot, problem: PlanningProblem, q: Array, c, bound=None
 ) -> tuple[Array, Array]:
     """The rows and their Jacobian w.r.t. q, (R,) and (R, N): the collision rows' in closed
     form, for the problem's ``jacobian_rows`` largest rows and their ``jacobian_pairs`` deepest
     pair hinges (``collision.collision_rows_and_jacobian``), the tilt row's by forward-mode
-    differentiation of the palm's orientation; ``allowance`` as in ``collision_rows_at``."""
+    differentiation of the palm's orientation; ``bound`` as in ``collision_rows_at``."""
     check = collision_check_at(problem, c)
     rows, jac = collision_rows_and_jacobian(
         robot, check, q, problem.margin, problem.jacobian_rows, problem.jacobian_pairs,
-        allowance=allowance,
+        obstacle_clearance=bound,
     )  # fmt: skip
     tilt = tilt_row(robot, problem, q, c)
     tilt_jac = jax.jacfwd(lambda x: tilt_row(robot, problem, x, c))(q)

@@ -48,7 +48,7 @@ from .problem import (
     min_clearance_at,
     pose_error_one,
     pose_residual,
-    sweep_allowance,
+    swept_bound,
     swept_clearance,
     tilt_excess,
 )
@@ -135,9 +135,9 @@ def _merit_parts(robot, problem, Q):
     cost = cost_residual(problem, Q)
     pose = pose_residual(robot, problem, Q)
     configs = check_configurations(problem, Q)
-    allowance = sweep_allowance(robot, problem, Q)
-    rows = jax.vmap(lambda q, c, a: collision_rows_at(robot, problem, q, c, a))(
-        configs, jnp.arange(problem.num_checks), allowance
+    bound = swept_bound(robot, problem, Q)
+    rows = jax.vmap(lambda q, c, b: collision_rows_at(robot, problem, q, c, b))(
+        configs, jnp.arange(problem.num_checks), bound
     )
     return cost, pose, rows
 
@@ -184,9 +184,9 @@ def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Mu
     configs = check_configurations(problem, Q)
     checks = jnp.arange(problem.num_checks)
 
-    allowance = sweep_allowance(robot, problem, Q)
-    r, Jr = jax.vmap(lambda q, c, a: collision_rows_and_jacobian_at(robot, problem, q, c, a))(
-        configs, checks, allowance
+    bound = swept_bound(robot, problem, Q)
+    r, Jr = jax.vmap(lambda q, c, b: collision_rows_and_jacobian_at(robot, problem, q, c, b))(
+        configs, checks, bound
     )
     H = 0.5 * lam.mu_collision * jnp.einsum("cri,crj->cij", Jr, Jr)
     gc = 0.5 * jnp.einsum("cri,cr->ci", Jr, lam.mu_collision * r + lam.collision)

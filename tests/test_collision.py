@@ -19,11 +19,13 @@ from jaxplan import collision
 from jaxplan.collision import (
     attach_object,
     box_distance_and_gradient,
+    box_distance_and_slopes,
     check_everything,
     checked_distances,
     clearances,
     collision_residual_one,
     collision_rows,
+    collision_rows_and_jacobian,
     obstacles_from_entries,
     obstacles_from_model,
     robot_spheres,
@@ -39,7 +41,8 @@ from jaxplan.problem import (
     chord_bounds,
     collision_rows_at,
     min_clearance_at,
-    sweep_allowance,
+    swept_bound,
+    swept_clearance,
 )
 
 SHAPES_XML = """
@@ -353,6 +356,73 @@ def test_per_sphere_rows_have_the_same_penalty(scene, robot):
         assert np.all(np.isfinite(np.asarray(g)))
 
 
+def test_distance_slopes_are_the_directional_derivatives(scene):
+    """``box_distance_and_slopes``: the distance of ``box_distance_and_gradient`` and, per
+    direction, its derivative along it, against central differences of the distance (points
+    off every box's kinks)."""
+    obstacles = scene.obstacles()
+    rng = np.random.default_rng(8)
+    points = jnp.asarray(rng.uniform([-0.5, -1.0, 0.0], [1.5, 1.0, 1.2], (200, 3)))
+    directions = [jnp.asarray(rng.normal(size=(200, 3))) for _ in range(2)]
+    d, slopes = box_distance_and_slopes(points, obstacles, directions)
+    np.testing.assert_array_equal(
+        np.asarray(d), np.asarray(box_distance_and_gradient(points, obstacles)[0])
+    )
+    h = 1e-6
+    for v, slope in zip(directions, slopes, strict=True):
+        ahead = np.asarray(box_distance_and_gradient(points + h * v, obstacles)[0])
+        behind = np.asarray(box_distance_and_gradient(points - h * v, obstacles)[0])
+        fd = (ahead - behind) / (2 * h)
+        smooth = np.abs(fd - np.asarray(slope)) < 1e-3  # a kink between the two probes
+        assert np.mean(smooth) > 0.99
+        np.testing.assert_allclose(np.asarray(slope)[smooth], fd[smooth], atol=1e-6)
+
+
+def test_a_given_obstacle_clearance_is_hinged_with_the_own_clearance_gradient(scene, robot):
+    """``collision_rows(..., obstacle_clearance=b)`` (the solver's swept bound) hinges ``b``
+    in place of each sphere's own obstacle clearances (its pairs' unchanged), and the closed-form
+    Jacobian is that of the rows with ``b`` moving with the own clearances (``b - own`` held
+    constant): against the rows assembled by hand from ``checked_distances`` and against
+    forward-mode autodiff of the same rows."""
+    check = check_everything(sphere_model(scene.spheres, robot), scene.obstacles())
+    margin = 0.05
+    num = check.spheres.radius.shape[0]
+    shift = jnp.asarray(np.random.default_rng(3).uniform(0.0, 0.02, (num, len(check.obstacles))))
+    compared = 0
+    for q in random_configurations(robot, 8, seed=21):
+        q[:2] = 0.35, 0.0
+        q = jnp.asarray(q)
+
+        def rows_moving(x):
+            own = checked_distances(robot, check, x).obstacle
+            return collision_rows(robot, check, x, margin, obstacle_clearance=own - shift)
+
+        own = checked_distances(robot, check, q)
+        bound = own.obstacle - shift
+        obstacle_hinge = np.where(np.isfinite(bound), np.maximum(margin - bound, 0.0), 0.0)
+        pair_hinge = np.where(np.isfinite(own.pair), np.maximum(margin - own.pair, 0.0), 0.0)
+        by_hand = np.sqrt(np.sum(obstacle_hinge**2, 1) + np.sum(pair_hinge**2, 1))
+        rows = collision_rows(robot, check, q, margin, obstacle_clearance=bound)
+        np.testing.assert_allclose(np.asarray(rows), by_hand, rtol=1e-10, atol=1e-12)
+        # every row and pair in the Jacobian's budget: exact
+        rows2, jac = collision_rows_and_jacobian(robot, check, q, margin, num, 10**4,
+                                                 obstacle_clearance=bound)  # fmt: skip
+        np.testing.assert_allclose(np.asarray(rows2), by_hand, rtol=1e-10, atol=1e-12)
+        active = by_hand > 1e-6  # a zero row has no derivative (its kink)
+        compared += np.count_nonzero(active)
+        np.testing.assert_allclose(np.asarray(jac)[active],
+                                   np.asarray(jax.jacfwd(rows_moving)(q))[active],
+                                   rtol=1e-8, atol=1e-10)  # fmt: skip
+        # the own clearances given: the rows and Jacobian without any
+        plain, plain_jac = collision_rows_and_jacobian(robot, check, q, margin, num, 10**4)
+        same, same_jac = collision_rows_and_jacobian(robot, check, q, margin, num, 10**4,
+                                                     obstacle_clearance=own.obstacle)  # fmt: skip
+        np.testing.assert_allclose(np.asarray(same), np.asarray(plain), rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(np.asarray(same_jac), np.asarray(plain_jac), rtol=1e-10,
+                                   atol=1e-12)  # fmt: skip
+    assert compared > 20
+
+
 def _rows_from_reference(c, spheres, model, margin: float) -> np.ndarray:
     """Per sphere of ``model``, sqrt of the summed squared hinges of its pairs, assembled from
     the reference clearances ``c`` (by pair kind) and the partner table's pair owners."""
@@ -476,7 +546,12 @@ def test_the_swept_bound_is_below_the_clearance_all_along_each_chord(scene, robo
         tight += int(np.sum(np.abs(bound - truth) < 1e-3))
         assert np.all(bound <= here[c][checked] + 1e-12)
     assert tight > 100
-    allowance = np.asarray(sweep_allowance(robot, problem, Q))
-    assert allowance.shape == here.shape and np.all(allowance >= 0)
+    # the solver's bound: the lower of the two chords' where checked, +inf elsewhere
+    bound = np.asarray(swept_bound(robot, problem, Q))
+    checked = np.isfinite(here)
+    assert bound.shape == here.shape and np.array_equal(np.isfinite(bound), checked)
+    np.testing.assert_array_equal(bound[checked], np.minimum(low[0], low[1])[checked])
+    assert np.all(bound[checked] <= here[checked])
+    assert np.min(bound[checked]) == float(swept_clearance(robot, problem, Q))
     off = dataclasses.replace(problem, sweep=0)
-    assert np.all(np.asarray(sweep_allowance(robot, off, Q)) == 0)
+    assert swept_bound(robot, off, Q) is None
