@@ -367,6 +367,15 @@ def tilt_excess(robot: Robot, problem: PlanningProblem, q: Array, c: int | Array
     return jnp.where(problem.carrying[c], excess, 0.0)
 
 
+def tilt_row_tolerance(problem: PlanningProblem) -> Array:
+    """The tilt row (``tilt_row``) of a carried object tilted half ``TILT_SLACK_DEG`` short of
+    the bound [m]: a row at most this is within the bound by half the slack, as a collision
+    row at most half the margin is clear by half the margin (the solver's *usable* seeds)."""
+    bound = jnp.arccos(jnp.clip(problem.tilt_cos, -1.0, 1.0))
+    up = lambda slack_deg: jnp.cos(jnp.maximum(bound - jnp.radians(slack_deg), 0.0))  # noqa: E731
+    return TILT_LEVER * (up(TILT_SLACK_DEG) - up(0.5 * TILT_SLACK_DEG))
+
+
 def tilt_row(robot: Robot, problem: PlanningProblem, q: Array, c: int | Array) -> Array:
     """The tilt bound as one constraint row (1,) [m]: zero iff the carried object's tilt is
     within the bound less ``TILT_SLACK_DEG``."""

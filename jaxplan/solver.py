@@ -51,6 +51,7 @@ from .problem import (
     swept_bound,
     swept_clearance,
     tilt_excess,
+    tilt_row_tolerance,
 )
 
 
@@ -443,13 +444,14 @@ def _outer_step(
     improvement = (state.pose_violation + state.collision_violation) - (v_pose + v_col)
     done = (v_pose <= 0.5 * config.position_tolerance) & (v_col <= 0.0)
     # usable: the pose within tolerance, every sphere clear by half the margin (its row, a
-    # root of squared hinges, bounds each hinge), the tilt row (the last) satisfied
+    # root of squared hinges, bounds each hinge), the carried object within the tilt bound by
+    # half the tilt row's slack (the last row)
     pos, rot = _pose_errors(pose)
     usable = (
         (pos <= config.position_tolerance)
         & (rot <= config.rotation_tolerance)
         & (jnp.max(rows[:, :-1], initial=0.0) <= 0.5 * problem.margin)
-        & (jnp.max(rows[:, -1:], initial=0.0) <= 0.0)
+        & (jnp.max(rows[:, -1:], initial=0.0) <= tilt_row_tolerance(problem))
     )
     new = _OuterState(Q, lam, v_pose, v_col, improvement, done, usable | done)
     return jax.tree_util.tree_map(lambda old, x: jnp.where(state.stopped, old, x), state, new)

@@ -19,6 +19,7 @@ from jaxplan.problem import (
     min_clearance_at,
     tilt_excess,
     tilt_row,
+    tilt_row_tolerance,
 )
 from jaxplan.solver import (
     SolverConfig,
@@ -399,6 +400,18 @@ def test_tilt_row_measures_the_carried_objects_tilt_against_mujoco(scene, robot)
         assert excess == pytest.approx(expected, abs=1e-9), (roll, tilt)
         row = float(tilt_row(robot, problem, jnp.asarray(q), 0)[0])
         assert (row > 0) == (tilt > 15.0 - TILT_SLACK_DEG)
+        if tilt > 5.0:
+            # the usable seeds' tolerance: the row of a tilt half the slack short of the bound
+            for short, compare in ((0.5, 0), (0.3, 1), (0.7, -1)):
+                bound = tilt + short * TILT_SLACK_DEG
+                bounded = _carrying_problem(scene, 1, [], up, limit=bound)
+                row = float(tilt_row(robot, bounded, jnp.asarray(q), 0)[0])
+                tolerance = float(tilt_row_tolerance(bounded))
+                assert tolerance > 0
+                if compare == 0:
+                    assert row == pytest.approx(tolerance, rel=1e-4), (roll, tilt)
+                else:
+                    assert np.sign(row - tolerance) == compare, (roll, tilt, short)
     free = build_problem(robot, scene.spheres, _far_obstacle(), q0, 1, [], interp_points=0)
     assert float(tilt_excess(robot, free, jnp.asarray(q0 + 1.0), 0)) == 0.0  # nothing carried
 
