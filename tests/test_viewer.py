@@ -356,6 +356,7 @@ def _magenta(image: np.ndarray) -> np.ndarray:
     return (abs(r - want[0]) < 45) & (g < 110) & (abs(b - want[2]) < 55) & (r - g > 90)
 
 
+@pytest.mark.alone  # Chromium (1 GB) beside a planner file passed 4 GB: results/bench_suite_ordered
 def test_browser_scrubs_the_plan_and_selects_another_seed(batch, tmp_path):
     plan = batch / "task_000" / "plan.json"
     before = (plan.read_bytes(), plan.stat().st_mtime_ns)
