@@ -98,7 +98,8 @@ def pytest_configure(config):
     config.addinivalue_line(
         "markers",
         "alone: the test runs while no test file runs on another pytest-xdist worker (a test "
-        "that starts planner processes of its own, whose memory would add to theirs)",
+        "that starts processes of its own, planners or a browser, whose memory would add to "
+        "theirs)",
     )
 
 
