@@ -425,7 +425,8 @@ def _chord_terms(robot: Robot, problem: PlanningProblem, Q: Array):
         return d.reshape(shape) - radius, [g.reshape(shape) for g in slopes]
 
     f, (g_before, g_after) = distance_and_slopes(x, [to_before, to_after])
-    # at the neighbour, the slope along the same chord towards its far end (the neighbour)
+    # at the neighbour (t = 1 of the chord from this check point), the slope d/dt along the
+    # same chord; the last check point is its own successor: a chord of length 0, slopes 0
     f_before, (h_before,) = distance_and_slopes(x_before, [to_before])
     f_after, (h_after,) = distance_and_slopes(x_after, [to_after])
     low_before = jnp.where(
