@@ -3,7 +3,9 @@
 On the default scene, one-step, the same prepared task (IK, seeds) for every measurement, warm
 (each jitted function called once before it is timed), medians of ``--repeats`` calls:
 
-- ``chord_bounds``: the bound alone for every seed's trajectory problem (vmapped, jitted);
+- ``chord_bounds``: the bound alone for every seed's trajectory problem (vmapped, jitted),
+  both chords of every check point; ``swept_bound``: what the solver's linearisations take of
+  it (the lower of the two, hinged by the collision rows);
 - the IK of the pick pose (``planner.ik_solutions``: every grasp's restarts in one call; IK
   problems have no swept-path bound);
 - the trajectory solve (``planner.one_step_candidates``) with the bound (the planner's setting)
@@ -28,7 +30,7 @@ import numpy as np
 
 from jaxplan import planner
 from jaxplan.config import PlanConfig
-from jaxplan.problem import chord_bounds
+from jaxplan.problem import chord_bounds, swept_bound
 from jaxplan.results import run_metadata, write_json_atomic
 from jaxplan.scene import default_scene
 
@@ -66,6 +68,8 @@ def main() -> None:
     bound = jax.jit(jax.vmap(lambda p, q: chord_bounds(robot, p, q)))
     rows = {}
     rows["chord_bounds_s"] = median_seconds(lambda: bound(batch, seeds), args.repeats)
+    solver_bound = jax.jit(jax.vmap(lambda p, q: swept_bound(robot, p, q)))
+    rows["swept_bound_s"] = median_seconds(lambda: solver_bound(batch, seeds), args.repeats)
 
     def ik():
         rng = np.random.default_rng(args.key)
