@@ -200,7 +200,7 @@ _FLAT: dict[str, tuple[str | None, str]] = {
     "solver": (None, "solver"),
 }
 """Flat setting name -> (layer, field); ``solver`` is a field of ``PlanConfig`` itself."""
-_SOLVER_LATER = {"stop_fraction": 1.0}
+_SOLVER_LATER = {"stop_fraction": 1.0, "pose_correction": False}
 """``SolverConfig`` fields added after records were written, with the value that a record
 without them means (it is left out of a record that has it, so old trial keys stay)."""
 
@@ -286,7 +286,7 @@ class PlanConfig:
         settings = {**_BEFORE, **record}
         for name in ("solver", "ik_solver"):
             if isinstance(settings.get(name), dict):
-                settings[name] = SolverConfig(**settings[name])
+                settings[name] = SolverConfig(**{**_SOLVER_LATER, **settings[name]})
         for name in ("weights", "noise"):
             if isinstance(settings.get(name), list):
                 settings[name] = tuple(settings[name])

@@ -9,7 +9,8 @@ violation did not fall below a quarter of the previous one (the classical rule).
 Inner loop (the SQP step): Gauss-Newton / Levenberg-Marquardt on the cost and the collision
 terms, with the linearised pose equalities enforced exactly in every step (a KKT system solved
 through the Schur complement of its 6 rows per pose), so the pose errors converge quadratically;
-steps are accepted on an exact-penalty merit. Joint limits are a box onto which every step is
+each trial step is followed by a second-order correction of the pose equalities and accepted on
+an exact-penalty merit. Joint limits are a box onto which every step is
 projected. The normal equations are block-tridiagonal (T blocks of 8 x 8: each residual touches
 one or two consecutive waypoints) and are solved by a block Thomas recursion, never forming the
 dense Jacobian. Alternatively the inner loop is L-BFGS from optax on the augmented-Lagrangian
@@ -87,6 +88,9 @@ class SolverConfig:
     """Largest penalty."""
     damping: float | Array = 1e-3
     """Initial Levenberg-Marquardt damping (relative to the normal matrix' diagonal)."""
+    pose_correction: bool | Array = True
+    """Gauss-Newton: every trial step is followed by a second-order correction of the pose
+    equalities (``_pose_correction``); False: none (the results before it)."""
     pose_merit_weight: float | Array = 1000.0
     """Gauss-Newton: weight of the pose errors' norms in the merit that accepts steps (an exact
     penalty: larger than the constraints' multipliers)."""
@@ -292,10 +296,32 @@ def _project(problem: PlanningProblem, Q: Array) -> Array:
     return jnp.clip(Q, problem.q_lower, problem.q_upper)
 
 
+def _pose_correction(robot, problem: PlanningProblem, Q: Array, idx: Array) -> Array:
+    """A second-order correction of the pose equalities at ``Q`` (after a step that enforced
+    them to first order): each pose waypoint moved by the least-norm Gauss-Newton step
+    ``-J^T (J J^T)^-1 e`` of its pose error, projected onto the joint limits. A step's own
+    pose error is second order in its length, and the merit weighs it by
+    ``pose_merit_weight``: without the correction most trial steps far from the poses are
+    rejected for it alone (the Maratos effect)."""
+    if not problem.pose_waypoints:
+        return Q
+
+    def pose_at(q, p, r):
+        return pose_error_one(robot, q, p, r, problem.palm_frame, robot.aux_default)
+
+    qs = Q[idx]
+    e = jax.vmap(pose_at)(qs, problem.pose_pos, problem.pose_rot)
+    J = jax.vmap(jax.jacfwd(pose_at))(qs, problem.pose_pos, problem.pose_rot)  # (P, 6, n)
+    JJt = jnp.einsum("pri,psi->prs", J, J) + 1e-9 * jnp.eye(6, dtype=Q.dtype)
+    dq = -jnp.einsum("pri,pr->pi", J, jnp.linalg.solve(JJt, e[..., None])[..., 0])
+    return _project(problem, Q.at[idx].add(dq))
+
+
 def _gauss_newton(robot, problem, Q, lam, config: SolverConfig):
     """Levenberg-Marquardt SQP steps: the collision and cost terms are linearised into the
     damped block-tridiagonal normal equations, the pose equalities are enforced to first order
-    exactly in every step; a step is accepted if it lowers the exact-penalty merit
+    exactly in every step and (``SolverConfig.pose_correction``) corrected to second order
+    after it (``_pose_correction``); a step is accepted if it lowers the exact-penalty merit
     ``cost + collision AL terms + pose_merit_weight * sum_p ||e_p||``. Returns the last
     accepted waypoints with their pose errors and collision rows (``_merit_parts``').
 
@@ -317,7 +343,11 @@ def _gauss_newton(robot, problem, Q, lam, config: SolverConfig):
         diag = jnp.diagonal(D, axis1=1, axis2=2)
         damped = D + (damping * diag + 1e-9)[:, :, None] * jnp.eye(n)
         delta = bounded_step(damped, U, g, idx, e, J, Q, problem.q_lower, problem.q_upper)
-        Q_new = jnp.where(first, Q, _project(problem, Q + delta))
+        Q_new = _project(problem, Q + delta)
+        Q_new = jnp.where(
+            config.pose_correction, _pose_correction(robot, problem, Q_new, idx), Q_new
+        )
+        Q_new = jnp.where(first, Q, Q_new)
         lin_new = linearise(Q_new)
         accept = first | (lin_new[3] < merit)
         lin = jax.tree_util.tree_map(

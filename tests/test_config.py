@@ -2,6 +2,7 @@
 trials of resumable experiments (the records of runs made before the layers must read back to
 the same settings and the same keys)."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -9,6 +10,7 @@ import pytest
 
 from jaxplan import experiments
 from jaxplan.config import (
+    TRAJECTORY_SOLVER,
     ExecutionConfig,
     PlanConfig,
     ProblemConfig,
@@ -52,6 +54,19 @@ def test_records_without_simulate_all_mean_every_candidate_simulated():
     assert PlanConfig.from_record(old).execution.simulate_all is True
     assert PlanConfig().to_record()["simulate_all"] is False
     assert PlanConfig.from_record(PlanConfig().to_record()).execution.simulate_all is False
+
+
+def test_solver_records_without_the_pose_correction_mean_none():
+    """Solver settings recorded before the pose correction: a record without it reads back
+    without it (False), today's default (True) is written out and reads back."""
+    old = PlanConfig().replace(solver=dataclasses.replace(TRAJECTORY_SOLVER, pose_correction=False))
+    record = old.to_record()
+    assert "pose_correction" not in record["solver"]
+    assert PlanConfig.from_record(record).solver.pose_correction is False
+    new = PlanConfig().to_record()
+    assert new["solver"]["pose_correction"] is True
+    assert new["ik_solver"]["pose_correction"] is True
+    assert PlanConfig.from_record(new).solver.pose_correction is True
 
 
 def _stored_trials():

@@ -12,6 +12,7 @@ from conftest import random_configurations
 import jaxplan
 from jaxplan import collision
 from jaxplan import problem as problem_module
+from jaxplan import solver as solver_module
 from jaxplan.problem import (
     TILT_SLACK_DEG,
     build_problem,
@@ -60,6 +61,18 @@ def _problem(scene, obstacles, T, pose_targets, **options):
 def _palm_target(robot, q):
     pos, rot = jaxplan.frame_pose(robot, q, "hand_palm_link")
     return np.asarray(pos), np.asarray(rot)
+
+
+def _mujoco_palm(scene, robot, q):
+    """MuJoCo's palm position and rotation at the configuration ``q``."""
+    data = mujoco.MjData(scene.model)
+    data.qpos[:] = scene.qpos_start
+    data.qpos[robot.qpos_addresses(scene.model)] = np.asarray(
+        jaxplan.joint_values(robot, jnp.asarray(q))
+    )
+    mujoco.mj_kinematics(scene.model, data)
+    palm = scene.model.body("hand_palm_link").id
+    return data.xpos[palm].copy(), data.xmat[palm].reshape(3, 3).copy()
 
 
 def test_block_tridiagonal_solve_matches_dense():
@@ -209,6 +222,42 @@ def test_a_batch_stops_once_every_group_has_its_fraction_of_usable_seeds(scene, 
     )
     moved = np.abs(np.asarray(apart.waypoints[2] - together.waypoints[2]))
     assert np.max(moved) > 1e-5  # the unreachable seed did go on (float noise: 1e-13)
+
+
+def test_pose_correction_is_second_order_by_mujoco(scene, robot):
+    """The correction after a trial step moves each pose waypoint onto its pose to second
+    order: waypoints off their poses by a joint offset of size eps end, by MuJoCo's forward
+    kinematics, within O(eps^2) of them (the error falls about 4x per halving of eps, and far
+    below eps), the other waypoints unmoved and every joint within its limits."""
+    T, q0 = 3, scene.q_start
+    goals = {1: q0 + np.array([0.1, 0.05, 0.2, 0.1, -0.3, 0.2, 0.3, -0.1]),
+             3: q0 + np.array([0.3, -0.1, 0.4, 0.15, -0.5, 0.4, 0.1, 0.2])}  # fmt: skip
+    problem = _problem(scene, _far_obstacle(), T,
+                       [(t, *_palm_target(robot, g)) for t, g in goals.items()], interp_points=1)  # fmt: skip
+    idx = jnp.array(problem.pose_waypoints) - 1
+    correct = jax.jit(solver_module._pose_correction)
+    direction = np.random.default_rng(3).normal(size=(T, 8))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    Q_goal = np.stack([goals[1], q0 + 0.5 * (goals[1] - q0), goals[3]])
+    errors = []
+    for eps in (0.04, 0.02, 0.01):
+        Q = Q_goal + eps * direction
+        out = np.asarray(correct(robot, problem, jnp.asarray(Q), idx))
+        np.testing.assert_array_equal(out[1], Q[1])  # no pose there
+        assert np.all(out >= np.asarray(problem.q_lower)) and np.all(
+            out <= np.asarray(problem.q_upper)
+        )
+        worst = 0.0
+        for t in goals:
+            pos, rot = _mujoco_palm(scene, robot, out[t - 1])
+            want_pos, want_rot = _mujoco_palm(scene, robot, goals[t])
+            before, _ = _mujoco_palm(scene, robot, Q[t - 1])
+            assert np.linalg.norm(before - want_pos) > 0.05 * eps  # the offset moved the palm
+            turn = np.arccos(np.clip((np.trace(want_rot.T @ rot) - 1) / 2, -1.0, 1.0))
+            worst = max(worst, np.linalg.norm(pos - want_pos), turn)
+        errors.append(worst)
+        assert worst < 0.1 * eps, (eps, worst)
+    assert errors[1] < errors[0] / 3 and errors[2] < errors[1] / 3, errors
 
 
 @pytest.mark.parametrize("bad", [0, -2])
@@ -384,17 +433,12 @@ def test_tilt_row_measures_the_carried_objects_tilt_against_mujoco(scene, robot)
     _, r0 = _palm_target(robot, q0)
     up = r0.T @ np.array([0.0, 0.0, 1.0])  # upright at the start configuration
     problem = _carrying_problem(scene, 1, [], up)
-    data = mujoco.MjData(scene.model)
-    palm = scene.model.body("hand_palm_link").id
-    adr = robot.qpos_addresses(scene.model)
     for roll in (0.0, 0.1, 0.3, 0.6):
         q = q0.copy()
         q[7] += roll  # wrist roll: turns the palm about its approach axis
         q[6] += roll  # wrist flex: tilts it
-        data.qpos[:] = scene.qpos_start
-        data.qpos[adr] = np.asarray(jaxplan.joint_values(robot, jnp.asarray(q)))
-        mujoco.mj_kinematics(scene.model, data)
-        tilt = np.degrees(np.arccos(np.clip((data.xmat[palm].reshape(3, 3) @ up)[2], -1.0, 1.0)))
+        _, palm_rot = _mujoco_palm(scene, robot, q)
+        tilt = np.degrees(np.arccos(np.clip((palm_rot @ up)[2], -1.0, 1.0)))
         excess = float(tilt_excess(robot, problem, jnp.asarray(q), 0))
         expected = max(np.cos(np.radians(15.0)) - np.cos(np.radians(tilt)), 0.0)
         assert excess == pytest.approx(expected, abs=1e-9), (roll, tilt)
