@@ -57,6 +57,7 @@ from .command_line import (
     cache_option,
     device_option,
     enable_caching,
+    platforms,
     select_device,
     writable_folder,
 )
@@ -322,7 +323,7 @@ class ChunkPlanner:
         import jax
 
         if device is not None:
-            jax.config.update("jax_platforms", "cuda" if device == "gpu" else "cpu")
+            jax.config.update("jax_platforms", platforms(device))
         jax.config.update("jax_enable_x64", bool(x64))
 
     def plan(self, chunk: Chunk, config, out: str) -> list[TaskResult]:

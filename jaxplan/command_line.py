@@ -86,15 +86,22 @@ def select_device(device: str | None) -> None:
 
     if device not in DEVICES:
         raise ConfigurationError(f"unknown device {device!r}; valid: {', '.join(DEVICES)}")
-    platform = "cuda" if device == "gpu" else "cpu"
     try:
-        jax.config.update("jax_platforms", platform)
-        jax.devices()
+        jax.config.update("jax_platforms", platforms(device))
+        found = jax.devices()[0].platform
     except RuntimeError as err:
+        found = str(err)
+    if found != device:
         raise ConfigurationError(
-            f"--device {device}: JAX finds no {device.upper()} ({err}); install jaxplan[cuda] "
+            f"--device {device}: JAX finds no {device.upper()} ({found}); install jaxplan[cuda] "
             "on a machine with an NVIDIA GPU, or use --device cpu"
-        ) from err
+        )
+
+
+def platforms(device: str) -> str:
+    """JAX's platforms for ``device``: the GPU's with the CPU's beside it (the planner runs its
+    small host-side work there, ``planner.on_the_host``), or the CPU's alone."""
+    return "cuda,cpu" if device == "gpu" else "cpu"
 
 
 def writable_folder(folder: str | Path, option: str = "--out") -> Path:

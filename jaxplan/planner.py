@@ -12,6 +12,7 @@ verifies them in MuJoCo, simulates them and picks the one to execute.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import time
@@ -282,6 +283,19 @@ def fixed_shapes(task: Task, config: PlanConfig) -> Task:
     )
 
 
+def on_the_host():
+    """A context in which JAX's eager operations run on the CPU: the task's resolution and its
+    problems are thousands of small operations, each a kernel launch and a wait on a GPU
+    (there the task phase took 0.58 s of a 0.99 s plan at 64 seeds, an H200). The arrays it
+    makes are not committed to the CPU: the jitted solves move them to their own device."""
+    if jax.default_backend() == "cpu":
+        return contextlib.nullcontext()
+    try:
+        return jax.default_device(jax.devices("cpu")[0])
+    except RuntimeError:  # JAX started without its CPU platform
+        return contextlib.nullcontext()
+
+
 def seed_integer(key: int | jax.Array) -> int:
     """The host random seed of a ``key`` (an int or a JAX PRNG key)."""
     if isinstance(key, jax.Array):
@@ -303,9 +317,10 @@ def prepare(
     start = time.perf_counter()
     rng = np.random.default_rng(seed_integer(key))
     progress("task", f"{scene.pick_object} to {scene.place_target} ({Path(scene.path).name})")
-    task = fixed_shapes(resolve_task(scene) if task is None else task, config)
     q0 = scene.q_start
-    problems = [trajectory_problems(task, g, config, q0, mode) for g in task.grasps]
+    with on_the_host():
+        task = fixed_shapes(resolve_task(scene) if task is None else task, config)
+        problems = [trajectory_problems(task, g, config, q0, mode) for g in task.grasps]
     progress(
         "ik",
         f"pick and place poses of {len(task.grasps)} grasps, "

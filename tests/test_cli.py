@@ -83,6 +83,23 @@ def test_an_unwritable_output_folder_is_refused_before_planning(tmp_path, comman
     assert "Traceback" not in result.stderr and "task:" not in result.stderr
 
 
+def test_a_gpu_that_is_not_there_is_refused_before_planning(tmp_path):
+    """``--device gpu`` asks JAX for the GPU with the CPU beside it (for the host-side work);
+    where JAX falls back to the CPU alone, the command refuses with the choices instead of
+    planning on the CPU."""
+    probe = "import jax; print(jax.default_backend())"
+    if (
+        subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True).stdout.strip()
+        == "gpu"
+    ):
+        pytest.skip("this machine has a GPU")
+    result = _jaxplan("plan", "--seeds", "2", "--device", "gpu", "--out", str(tmp_path / "plan"))
+    assert result.returncode == 2
+    assert "--device gpu: JAX finds no GPU" in result.stderr and "--device cpu" in result.stderr
+    assert "Traceback" not in result.stderr and "task:" not in result.stderr
+    assert not [p for p in tmp_path.rglob("*") if p.is_file()]  # nothing written
+
+
 def test_interrupted_plan_says_what_it_kept(tmp_path):
     """Ctrl-C while planning: the message is true for ``plan`` (nothing written, the earlier
     plan.json unchanged), and no partial file is left."""
