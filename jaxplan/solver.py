@@ -317,17 +317,13 @@ def _pose_correction(robot, problem: PlanningProblem, Q: Array, idx: Array) -> A
     return _project(problem, Q.at[idx].add(dq))
 
 
-def _gauss_newton(robot, problem, Q, lam, config: SolverConfig, enough=None):
+def _gauss_newton(robot, problem, Q, lam, config: SolverConfig):
     """Levenberg-Marquardt SQP steps: the collision and cost terms are linearised into the
     damped block-tridiagonal normal equations, the pose equalities are enforced to first order
     exactly in every step and (``SolverConfig.pose_correction``) corrected to second order
     after it (``_pose_correction``); a step is accepted if it lowers the exact-penalty merit
     ``cost + collision AL terms + pose_merit_weight * sum_p ||e_p||``. Returns the last
     accepted waypoints with their pose errors and collision rows (``_merit_parts``').
-
-    ``enough`` (``solve_seeds``' group stop; None: none): a function of whether this seed is
-    usable now (``_usable``) that says whether its group has its fraction of usable seeds;
-    the loop then ends after the step that made it so.
 
     The linearisation is written once, in the loop: its first pass linearises the start
     (no step, accepted whatever the merit, the damping kept), each later one a trial step.
@@ -368,28 +364,12 @@ def _gauss_newton(robot, problem, Q, lam, config: SolverConfig, enough=None):
         zeros(T, n, n), zeros(max(T - 1, 0), n, n), zeros(T, n), zeros(),
         zeros(P, 6), zeros(P, 6, n), jnp.zeros_like(lam.collision),
     )  # fmt: skip
-
-    def keep_going(carry):
-        k, _, lin, _ = carry
-        more = k < config.inner_iterations + 1
-        if enough is None:
-            return more
-        # the first pass always runs: before it there is no linearisation to judge
-        return more & ((k == 0) | ~enough(_usable(problem, config, lin[4], lin[6])))
-
-    def body(carry):
-        k, *state = carry
-        return (k + 1, *step(k, tuple(state)))
-
-    state = (jnp.asarray(0), Q, blank, jnp.asarray(config.damping, Q.dtype))
-    _, Q, lin, _ = jax.lax.while_loop(keep_going, body, state)
+    state = (Q, blank, jnp.asarray(config.damping, Q.dtype))
+    Q, lin, _ = jax.lax.fori_loop(0, config.inner_iterations + 1, step, state)
     return Q, lin[4], lin[6]
 
 
-def _lbfgs(robot, problem, Q, lam, config: SolverConfig, enough=None):
-    """L-BFGS steps on the augmented-Lagrangian merit (``enough``: not used; the group stop
-    comes at the end of the outer iteration)."""
-
+def _lbfgs(robot, problem, Q, lam, config: SolverConfig):
     def merit(x):
         return _merit(robot, problem, x, lam)
 
@@ -472,33 +452,14 @@ def _start(robot: Robot, problem: PlanningProblem, Q0: Array, config: SolverConf
     return _OuterState(Q, lam, big, big, big, no, no)
 
 
-def _usable(problem: PlanningProblem, config: SolverConfig, pose: Array, rows: Array) -> Array:
-    """Whether a seed with pose residuals ``pose`` (P, 6) and collision rows ``rows`` (C, R) is
-    usable: the pose within tolerance, every sphere clear by half the margin (its row, a root
-    of squared hinges, bounds each hinge), the carried object within the tilt bound by half the
-    tilt row's slack (the last row)."""
-    pos, rot = _pose_errors(pose)
-    return (
-        (pos <= config.position_tolerance)
-        & (rot <= config.rotation_tolerance)
-        & (jnp.max(rows[:, :-1], initial=0.0) <= 0.5 * problem.margin)
-        & (jnp.max(rows[:, -1:], initial=0.0) <= tilt_row_tolerance(problem))
-    )
-
-
 def _outer_step(
-    robot: Robot,
-    problem: PlanningProblem,
-    state: _OuterState,
-    config: SolverConfig,
-    enough=None,
+    robot: Robot, problem: PlanningProblem, state: _OuterState, config: SolverConfig
 ) -> _OuterState:
-    """One augmented-Lagrangian update: the inner solve (``enough``: its group stop, see
-    ``_gauss_newton``), then the multipliers and penalties; a seed that has stopped keeps its
-    state."""
+    """One augmented-Lagrangian update: the inner solve, then the multipliers and penalties; a
+    seed that has stopped keeps its state."""
     inner = _lbfgs if config.inner == "lbfgs" else _gauss_newton
     lam = state.lam
-    Q, pose, rows = inner(robot, problem, state.Q, lam, config, enough)
+    Q, pose, rows = inner(robot, problem, state.Q, lam, config)
     v_pose = jnp.max(jnp.abs(pose), initial=0.0)
     v_col = jnp.max(rows, initial=0.0)
     grow = lambda mu, worse: jnp.where(  # noqa: E731
@@ -512,7 +473,16 @@ def _outer_step(
     )
     improvement = (state.pose_violation + state.collision_violation) - (v_pose + v_col)
     done = (v_pose <= 0.5 * config.position_tolerance) & (v_col <= 0.0)
-    usable = _usable(problem, config, pose, rows)
+    # usable: the pose within tolerance, every sphere clear by half the margin (its row, a
+    # root of squared hinges, bounds each hinge), the carried object within the tilt bound by
+    # half the tilt row's slack (the last row)
+    pos, rot = _pose_errors(pose)
+    usable = (
+        (pos <= config.position_tolerance)
+        & (rot <= config.rotation_tolerance)
+        & (jnp.max(rows[:, :-1], initial=0.0) <= 0.5 * problem.margin)
+        & (jnp.max(rows[:, -1:], initial=0.0) <= tilt_row_tolerance(problem))
+    )
     new = _OuterState(Q, lam, v_pose, v_col, improvement, done, usable | done)
     return jax.tree_util.tree_map(lambda old, x: jnp.where(state.stopped, old, x), state, new)
 
@@ -580,20 +550,6 @@ def group_satisfied(usable: Array, stopped: Array, groups: Array, fraction) -> A
     return satisfied[groups]
 
 
-SEED_AXIS = "seeds"
-"""``solve_seeds``' name of the seed axis that its vmap maps over (the group stop counts over it)."""
-
-
-def _group_has_enough(usable: Array, group: Array, size: int, fraction) -> Array:
-    """Inside ``solve_seeds``' vmap over ``SEED_AXIS``: whether this seed's group (``group``,
-    0..size-1) has at least ``fraction`` (< 1) of its seeds usable (``usable``: this seed's).
-    ``group_satisfied``'s fraction rule, counted across the vmap."""
-    member = jax.nn.one_hot(group, size, dtype=jnp.float32)
-    count = jax.lax.psum(member, SEED_AXIS)[group]
-    good = jax.lax.psum(member * usable.astype(jnp.float32), SEED_AXIS)[group]
-    return (fraction < 1.0) & (good >= fraction * count)
-
-
 @jax.jit
 def solve_seeds(
     robot: Robot,
@@ -607,24 +563,13 @@ def solve_seeds(
     and tasks share one call), compiled once per problem structure. The outer loop runs over the
     whole batch: a seed that is done stops, and so do all seeds of a group (``groups``, each
     seed's group index, e.g. its task; None: one group) once ``config.stop_fraction`` of them is
-    usable (see the module's docstring): with Gauss-Newton inner steps as soon as a step makes
-    it so, in the middle of an outer iteration (its seeds keep the waypoints of that step). The
-    batch ends when every seed has stopped. A group's results depend on its own seeds alone, not
-    on the groups batched with it. With ``stop_fraction=1`` each seed's result is ``solve``'s."""
+    usable (see the module's docstring); the batch ends when every seed has stopped. A group's
+    results depend on its own seeds alone, not on the groups batched with it. With
+    ``stop_fraction=1`` each seed's result is ``solve``'s."""
     if groups is None:
         groups = jnp.zeros(seeds.shape[0], jnp.int32)
-    size = seeds.shape[0]
     start = jax.vmap(_start, in_axes=(None, 0, 0, None))(robot, problems, seeds, config)
-
-    def seed_step(problem, state, group):
-        held = state.stopped & state.usable  # a stopped seed counts as it stopped
-
-        def enough(usable_now):
-            return _group_has_enough(held | usable_now, group, size, config.stop_fraction)
-
-        return _outer_step(robot, problem, state, config, enough)
-
-    step = jax.vmap(seed_step, axis_name=SEED_AXIS)
+    step = jax.vmap(_outer_step, in_axes=(None, 0, 0, None))
 
     def stop_groups(state):
         satisfied = group_satisfied(state.usable, state.stopped, groups, config.stop_fraction)
@@ -636,7 +581,7 @@ def solve_seeds(
 
     def outer(carry):
         k, state = carry
-        return k + 1, stop_groups(step(problems, state, groups))
+        return k + 1, stop_groups(step(robot, problems, state, config))
 
     _, state = jax.lax.while_loop(keep_going, outer, (jnp.asarray(0), start))
     return jax.vmap(_result, in_axes=(None, 0, 0, None))(robot, problems, state, config)

@@ -190,28 +190,12 @@ def test_unreachable_pose_is_not_a_success(scene, robot):
     assert float(result.position_error) > 0.1
 
 
-def _first_step_with_usable(robot, problems, seeds, members, count):
-    """The oracle of the group stop: the fewest inner steps (one outer iteration, no early
-    stop) after which at least ``count`` of the seeds ``members`` are usable (with nothing
-    near them: their pose within tolerance), and every seed's waypoints after that many."""
-    for steps in range(1, CONFIG.inner_iterations + 1):
-        config = dataclasses.replace(CONFIG, outer_iterations=1, inner_iterations=steps)
-        result = solve_seeds(robot, problems, seeds, config)
-        usable = (np.asarray(result.position_error) <= config.position_tolerance) & (
-            np.asarray(result.rotation_error) <= config.rotation_tolerance
-        )
-        if usable[members].sum() >= count:
-            return steps, np.asarray(result.waypoints)
-    raise AssertionError("no seed became usable in one outer iteration")
-
-
 def test_a_batch_stops_once_every_group_has_its_fraction_of_usable_seeds(scene, robot):
-    """Two seeds of a reachable pose and one of an unreachable one. In one group with
-    ``stop_fraction=0.5`` the group stops after the inner step that makes two of its three
-    seeds usable: every seed exactly as after that many steps of one outer iteration without
-    an early stop. With the unreachable seed in a group of its own, the reachable seeds' group
-    stops once one of its two is usable, and the other runs to the end (exactly as with no
-    early stop).
+    """Two seeds of a reachable pose (usable after the first outer iteration) and one of an
+    unreachable one: in one group with ``stop_fraction=0.5`` the group stops after that
+    iteration (every seed exactly as after one outer iteration); with the unreachable seed in a
+    group of its own, the reachable seeds' group stops alike and the other runs to the end
+    (exactly as with no early stop).
     The shapes of ``test_vmap_equals_loop_and_no_recompilation``'s batch."""
     T, q0 = 3, scene.q_start
     goal = q0 + np.array([0.2, 0.1, 0.1, 0.05, -0.2, 0.1, 0.1, 0.0])
@@ -227,16 +211,15 @@ def test_a_batch_stops_once_every_group_has_its_fraction_of_usable_seeds(scene, 
     together = solve_seeds(robot, problems, seeds, early, jnp.zeros(3, jnp.int32))
     assert np.all(np.asarray(together.status[:2]) == Status.CONVERGED)
     assert int(together.status[2]) != Status.CONVERGED
-    steps, after = _first_step_with_usable(robot, problems, seeds, [0, 1, 2], 2)
-    assert steps < CONFIG.inner_iterations  # it did stop inside the first outer iteration
-    np.testing.assert_allclose(np.asarray(together.waypoints), after, rtol=0, atol=1e-6)
+    once = solve_seeds(robot, problems, seeds, dataclasses.replace(CONFIG, outer_iterations=1))
+    np.testing.assert_array_equal(np.asarray(together.waypoints), np.asarray(once.waypoints))
 
     apart = solve_seeds(robot, problems, seeds, early, jnp.array([0, 0, 1], jnp.int32))
     full = solve_seeds(robot, problems, seeds, CONFIG)  # stop_fraction 1: no early stop
     np.testing.assert_array_equal(np.asarray(apart.waypoints[2]), np.asarray(full.waypoints[2]))
-    steps_apart, after_apart = _first_step_with_usable(robot, problems, seeds, [0, 1], 1)
-    assert steps_apart <= steps
-    np.testing.assert_allclose(np.asarray(apart.waypoints[:2]), after_apart[:2], rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(  # the reachable seeds' group stopped alike in both
+        np.asarray(apart.waypoints[:2]), np.asarray(together.waypoints[:2])
+    )
     moved = np.abs(np.asarray(apart.waypoints[2] - together.waypoints[2]))
     assert np.max(moved) > 1e-5  # the unreachable seed did go on (float noise: 1e-13)
 
