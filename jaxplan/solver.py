@@ -90,7 +90,7 @@ class SolverConfig:
     """Initial Levenberg-Marquardt damping (relative to the normal matrix' diagonal)."""
     pose_correction: bool | Array = True
     """Gauss-Newton: every trial step is followed by a second-order correction of the pose
-    equalities (``_pose_correction``); False: none (the results before it)."""
+    equalities (``corrected_poses``); False: none (the results before it)."""
     pose_merit_weight: float | Array = 1000.0
     """Gauss-Newton: weight of the pose errors' norms in the merit that accepts steps (an exact
     penalty: larger than the constraints' multipliers)."""
@@ -296,7 +296,7 @@ def _project(problem: PlanningProblem, Q: Array) -> Array:
     return jnp.clip(Q, problem.q_lower, problem.q_upper)
 
 
-def _pose_correction(robot, problem: PlanningProblem, Q: Array, idx: Array) -> Array:
+def corrected_poses(robot: Robot, problem: PlanningProblem, Q: Array) -> Array:
     """A second-order correction of the pose equalities at ``Q`` (after a step that enforced
     them to first order): each pose waypoint moved by the least-norm Gauss-Newton step
     ``-J^T (J J^T)^-1 e`` of its pose error, projected onto the joint limits. A step's own
@@ -309,6 +309,7 @@ def _pose_correction(robot, problem: PlanningProblem, Q: Array, idx: Array) -> A
     def pose_at(q, p, r):
         return pose_error_one(robot, q, p, r, problem.palm_frame, robot.aux_default)
 
+    idx = jnp.array(problem.pose_waypoints, dtype=jnp.int32) - 1
     qs = Q[idx]
     e = jax.vmap(pose_at)(qs, problem.pose_pos, problem.pose_rot)
     J = jax.vmap(jax.jacfwd(pose_at))(qs, problem.pose_pos, problem.pose_rot)  # (P, 6, n)
@@ -321,7 +322,7 @@ def _gauss_newton(robot, problem, Q, lam, config: SolverConfig):
     """Levenberg-Marquardt SQP steps: the collision and cost terms are linearised into the
     damped block-tridiagonal normal equations, the pose equalities are enforced to first order
     exactly in every step and (``SolverConfig.pose_correction``) corrected to second order
-    after it (``_pose_correction``); a step is accepted if it lowers the exact-penalty merit
+    after it (``corrected_poses``); a step is accepted if it lowers the exact-penalty merit
     ``cost + collision AL terms + pose_merit_weight * sum_p ||e_p||``. Returns the last
     accepted waypoints with their pose errors and collision rows (``_merit_parts``').
 
@@ -344,9 +345,7 @@ def _gauss_newton(robot, problem, Q, lam, config: SolverConfig):
         damped = D + (damping * diag + 1e-9)[:, :, None] * jnp.eye(n)
         delta = bounded_step(damped, U, g, idx, e, J, Q, problem.q_lower, problem.q_upper)
         Q_new = _project(problem, Q + delta)
-        Q_new = jnp.where(
-            config.pose_correction, _pose_correction(robot, problem, Q_new, idx), Q_new
-        )
+        Q_new = jnp.where(config.pose_correction, corrected_poses(robot, problem, Q_new), Q_new)
         Q_new = jnp.where(first, Q, Q_new)
         lin_new = linearise(Q_new)
         accept = first | (lin_new[3] < merit)

@@ -12,7 +12,6 @@ from conftest import random_configurations
 import jaxplan
 from jaxplan import collision
 from jaxplan import problem as problem_module
-from jaxplan import solver as solver_module
 from jaxplan.problem import (
     TILT_SLACK_DEG,
     build_problem,
@@ -27,6 +26,7 @@ from jaxplan.solver import (
     Status,
     block_tridiagonal_solve,
     constrained_step,
+    corrected_poses,
     solve,
     solve_seeds,
 )
@@ -234,15 +234,14 @@ def test_pose_correction_is_second_order_by_mujoco(scene, robot):
              3: q0 + np.array([0.3, -0.1, 0.4, 0.15, -0.5, 0.4, 0.1, 0.2])}  # fmt: skip
     problem = _problem(scene, _far_obstacle(), T,
                        [(t, *_palm_target(robot, g)) for t, g in goals.items()], interp_points=1)  # fmt: skip
-    idx = jnp.array(problem.pose_waypoints) - 1
-    correct = jax.jit(solver_module._pose_correction)
+    correct = jax.jit(corrected_poses)
     direction = np.random.default_rng(3).normal(size=(T, 8))
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
     Q_goal = np.stack([goals[1], q0 + 0.5 * (goals[1] - q0), goals[3]])
     errors = []
     for eps in (0.04, 0.02, 0.01):
         Q = Q_goal + eps * direction
-        out = np.asarray(correct(robot, problem, jnp.asarray(Q), idx))
+        out = np.asarray(correct(robot, problem, jnp.asarray(Q)))
         np.testing.assert_array_equal(out[1], Q[1])  # no pose there
         assert np.all(out >= np.asarray(problem.q_lower)) and np.all(
             out <= np.asarray(problem.q_upper)
