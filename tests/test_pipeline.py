@@ -594,8 +594,10 @@ def test_a_task_no_seed_plans_is_planned_again_with_new_seeds(scene, monkeypatch
 
     monkeypatch.setattr(pipeline, "plan_round", first_fails)
     config = PlanConfig().replace(simulate=False)
-    planned = plan_many([scene, scene], num_seeds=2, key=0, config=config)
-    assert [(n, k, s) for n, k, s, _ in calls] == [(2, 0, None), (1, pipeline.round_key(0, 1), 2)]
+    # key 1: both tasks' first round plans (with key 0 the second task's two seeds miss the
+    # tilt bound and the clearance since the pose correction; that too would be replanned)
+    planned = plan_many([scene, scene], num_seeds=2, key=1, config=config)
+    assert [(n, k, s) for n, k, s, _ in calls] == [(2, 1, None), (1, pipeline.round_key(1, 1), 2)]
     first, second = calls[0][3][0], calls[1][3][0]
     assert planned[0].success and planned[1] is calls[0][3][1]
     assert not np.array_equal(second.waypoints, first.waypoints)  # new seeds
