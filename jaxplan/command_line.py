@@ -88,12 +88,13 @@ def select_device(device: str | None) -> None:
         raise ConfigurationError(f"unknown device {device!r}; valid: {', '.join(DEVICES)}")
     try:
         jax.config.update("jax_platforms", platforms(device))
-        found = jax.devices()[0].platform
+        default = jax.devices()[0].platform
+        problem = f"its default device is a {default.upper()}"
     except RuntimeError as err:
-        found = str(err)
-    if found != device:
+        default, problem = None, str(err)
+    if default != device:
         raise ConfigurationError(
-            f"--device {device}: JAX finds no {device.upper()} ({found}); install jaxplan[cuda] "
+            f"--device {device}: JAX finds no {device.upper()} ({problem}); install jaxplan[cuda] "
             "on a machine with an NVIDIA GPU, or use --device cpu"
         )
 

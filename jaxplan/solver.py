@@ -173,17 +173,7 @@ def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Mu
     merit = jnp.sum(cost_residual(problem, Q) ** 2)
 
     # pose equalities: one waypoint each (errors and Jacobians only)
-    e = jnp.zeros((0, 6), dtype)
-    J = jnp.zeros((0, 6, n), dtype)
-    if problem.pose_waypoints:
-        idx = jnp.array(problem.pose_waypoints) - 1
-
-        def pose_at(q, p, r):
-            return pose_error_one(robot, q, p, r, problem.palm_frame, robot.aux_default)
-
-        qs = Q[idx]
-        e = jax.vmap(pose_at)(qs, problem.pose_pos, problem.pose_rot)
-        J = jax.vmap(jax.jacfwd(pose_at))(qs, problem.pose_pos, problem.pose_rot)  # (P, 6, n)
+    e, J = _pose_errors_and_jacobians(robot, problem, Q)
 
     # collision rows: each check point lies between two waypoints
     configs = check_configurations(problem, Q)
@@ -296,6 +286,22 @@ def _project(problem: PlanningProblem, Q: Array) -> Array:
     return jnp.clip(Q, problem.q_lower, problem.q_upper)
 
 
+def _pose_errors_and_jacobians(robot: Robot, problem: PlanningProblem, Q: Array):
+    """The pose errors (P, 6) at the pose waypoints and their Jacobians (P, 6, n) in those
+    waypoints' joints."""
+    n = Q.shape[1]
+    if not problem.pose_waypoints:
+        return jnp.zeros((0, 6), Q.dtype), jnp.zeros((0, 6, n), Q.dtype)
+
+    def pose_at(q, p, r):
+        return pose_error_one(robot, q, p, r, problem.palm_frame, robot.aux_default)
+
+    qs = Q[jnp.array(problem.pose_waypoints) - 1]
+    e = jax.vmap(pose_at)(qs, problem.pose_pos, problem.pose_rot)
+    J = jax.vmap(jax.jacfwd(pose_at))(qs, problem.pose_pos, problem.pose_rot)
+    return e, J
+
+
 def corrected_poses(robot: Robot, problem: PlanningProblem, Q: Array) -> Array:
     """A second-order correction of the pose equalities at ``Q`` (after a step that enforced
     them to first order): each pose waypoint moved by the least-norm Gauss-Newton step
@@ -305,14 +311,8 @@ def corrected_poses(robot: Robot, problem: PlanningProblem, Q: Array) -> Array:
     rejected for it alone (the Maratos effect)."""
     if not problem.pose_waypoints:
         return Q
-
-    def pose_at(q, p, r):
-        return pose_error_one(robot, q, p, r, problem.palm_frame, robot.aux_default)
-
+    e, J = _pose_errors_and_jacobians(robot, problem, Q)
     idx = jnp.array(problem.pose_waypoints, dtype=jnp.int32) - 1
-    qs = Q[idx]
-    e = jax.vmap(pose_at)(qs, problem.pose_pos, problem.pose_rot)
-    J = jax.vmap(jax.jacfwd(pose_at))(qs, problem.pose_pos, problem.pose_rot)  # (P, 6, n)
     JJt = jnp.einsum("pri,psi->prs", J, J) + 1e-9 * jnp.eye(6, dtype=Q.dtype)
     dq = -jnp.einsum("pri,pr->pi", J, jnp.linalg.solve(JJt, e[..., None])[..., 0])
     return _project(problem, Q.at[idx].add(dq))
