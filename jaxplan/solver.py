@@ -156,11 +156,35 @@ def _merit(robot, problem, Q, lam: _Multipliers) -> Array:
     )
 
 
-def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Multipliers):
-    """Gauss-Newton normal equations of the cost and collision terms: block diagonal D
-    (T, n, n), super-diagonal U (T-1, n, n), gradient g (T, n) and their merit; the pose
-    errors e (P, 6) with their Jacobians J (P, 6, n) (the step enforces them separately); and
-    the collision rows r (C, R) they were linearised from (``_merit_parts``' rows)."""
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class _Geometry:
+    """What a linearisation of waypoints Q computes that does not depend on the multipliers:
+    the pose errors e (P, 6) with their Jacobians J (P, 6, n), the collision rows r (C, R)
+    (``_merit_parts``' rows) with their Jacobians Jr (C, R, n)."""
+
+    e: Array
+    J: Array
+    r: Array
+    Jr: Array
+
+
+def _geometry(robot: Robot, problem: PlanningProblem, Q: Array) -> _Geometry:
+    """The pose errors and the collision rows of Q with their Jacobians (``_Geometry``)."""
+    e, J = _pose_errors_and_jacobians(robot, problem, Q)
+    configs = check_configurations(problem, Q)  # each check point lies between two waypoints
+    bound = swept_bound(robot, problem, Q)
+    r, Jr = jax.vmap(lambda q, c, b: collision_rows_and_jacobian_at(robot, problem, q, c, b))(
+        configs, jnp.arange(problem.num_checks), bound
+    )
+    return _Geometry(e, J, r, Jr)
+
+
+def _normal_equations(problem: PlanningProblem, Q: Array, lam: _Multipliers, geo: _Geometry):
+    """Gauss-Newton normal equations of the cost and collision terms at Q, from its geometry
+    (``_geometry``) and the multipliers: block diagonal D (T, n, n), super-diagonal U
+    (T-1, n, n), gradient g (T, n) and their merit (the pose equalities, whose errors and
+    Jacobians ``geo`` holds, the step enforces separately)."""
     T, n = Q.shape
     dtype = Q.dtype
     w2 = problem.weights**2
@@ -172,17 +196,8 @@ def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Mu
     g = step - jnp.concatenate([step[1:], jnp.zeros((1, n), dtype)], axis=0)
     merit = jnp.sum(cost_residual(problem, Q) ** 2)
 
-    # pose equalities: one waypoint each (errors and Jacobians only)
-    e, J = _pose_errors_and_jacobians(robot, problem, Q)
-
     # collision rows: each check point lies between two waypoints
-    configs = check_configurations(problem, Q)
-    checks = jnp.arange(problem.num_checks)
-
-    bound = swept_bound(robot, problem, Q)
-    r, Jr = jax.vmap(lambda q, c, b: collision_rows_and_jacobian_at(robot, problem, q, c, b))(
-        configs, checks, bound
-    )
+    r, Jr = geo.r, geo.Jr
     H = 0.5 * lam.mu_collision * jnp.einsum("cri,crj->cij", Jr, Jr)
     gc = 0.5 * jnp.einsum("cri,cr->ci", Jr, lam.mu_collision * r + lam.collision)
     merit = merit + 0.5 * lam.mu_collision * jnp.sum((r + lam.collision / lam.mu_collision) ** 2)
@@ -198,7 +213,7 @@ def _normal_equations(robot: Robot, problem: PlanningProblem, Q: Array, lam: _Mu
     if T > 1:
         both = (a > 0) & (b > a)
         U = U.at[jnp.clip(a - 1, 0, T - 2)].add(jnp.where(both, wa * wb, 0.0)[:, None, None] * H)
-    return D, U, g, merit, e, J, r
+    return D, U, g, merit
 
 
 def block_tridiagonal_solve(D: Array, U: Array, b: Array) -> Array:
@@ -318,54 +333,52 @@ def corrected_poses(robot: Robot, problem: PlanningProblem, Q: Array) -> Array:
     return _project(problem, Q.at[idx].add(dq))
 
 
-def _gauss_newton(robot, problem, Q, lam, config: SolverConfig):
+def _gauss_newton(robot, problem, Q, lam, config: SolverConfig, geo: _Geometry, fresh):
     """Levenberg-Marquardt SQP steps: the collision and cost terms are linearised into the
     damped block-tridiagonal normal equations, the pose equalities are enforced to first order
     exactly in every step and (``SolverConfig.pose_correction``) corrected to second order
     after it (``corrected_poses``); a step is accepted if it lowers the exact-penalty merit
     ``cost + collision AL terms + pose_merit_weight * sum_p ||e_p||``. Returns the last
-    accepted waypoints with their pose errors and collision rows (``_merit_parts``').
+    accepted waypoints and their geometry (``_Geometry``: pose errors and collision rows, with
+    their Jacobians).
 
-    The linearisation is written once, in the loop: its first pass linearises the start
-    (no step, accepted whatever the merit, the damping kept), each later one a trial step.
-    One copy of it in the program instead of two (start and trial): less to trace and compile
-    (``scripts/bench_compile.py``)."""
+    The linearisation is written once, in the loop. ``fresh`` (not batched: the same for every
+    seed): Q was not linearised before (the first outer iteration), and the loop's first pass
+    linearises it (no step, accepted whatever the merit, the damping kept); otherwise ``geo``
+    is Q's geometry, from the previous outer iteration's last pass (only the multipliers
+    changed since), and the loop begins with the first trial step: one linearisation fewer
+    per outer iteration. One copy of it in the program instead of two (start and trial): less
+    to trace and compile (``scripts/bench_compile.py``)."""
     n = Q.shape[1]
     idx = jnp.array(problem.pose_waypoints, dtype=jnp.int32) - 1
 
-    def linearise(Q):
-        D, U, g, merit, e, J, r = _normal_equations(robot, problem, Q, lam)
-        merit = merit + config.pose_merit_weight * jnp.sum(jnp.linalg.norm(e, axis=-1))
-        return D, U, g, merit, e, J, r
+    def assembled(Q, geo):
+        D, U, g, merit = _normal_equations(problem, Q, lam, geo)
+        merit = merit + config.pose_merit_weight * jnp.sum(jnp.linalg.norm(geo.e, axis=-1))
+        return (D, U, g, merit), geo
 
     def step(k, state):
-        Q, (D, U, g, merit, e, J, r), damping = state
+        Q, ((D, U, g, merit), geo), damping = state
         first = k == 0
         diag = jnp.diagonal(D, axis1=1, axis2=2)
         damped = D + (damping * diag + 1e-9)[:, :, None] * jnp.eye(n)
-        delta = bounded_step(damped, U, g, idx, e, J, Q, problem.q_lower, problem.q_upper)
+        delta = bounded_step(damped, U, g, idx, geo.e, geo.J, Q, problem.q_lower, problem.q_upper)
         Q_new = _project(problem, Q + delta)
         Q_new = jnp.where(config.pose_correction, corrected_poses(robot, problem, Q_new), Q_new)
         Q_new = jnp.where(first, Q, Q_new)
-        lin_new = linearise(Q_new)
-        accept = first | (lin_new[3] < merit)
+        lin_new = assembled(Q_new, _geometry(robot, problem, Q_new))
+        accept = first | (lin_new[0][3] < merit)
         lin = jax.tree_util.tree_map(
-            lambda a, b: jnp.where(accept, a, b), lin_new, (D, U, g, merit, e, J, r)
+            lambda a, b: jnp.where(accept, a, b), lin_new, ((D, U, g, merit), geo)
         )
         damping = jnp.where(first, damping, jnp.where(accept, damping * 0.3, damping * 5.0))
         return jnp.where(accept, Q_new, Q), lin, damping
 
-    # what the first pass steps from: zeros (its step is discarded) of the linearisation's
-    # shapes, the rows' those of the multipliers
-    T, P = Q.shape[0], len(problem.pose_waypoints)
-    zeros = lambda *shape: jnp.zeros(shape, Q.dtype)  # noqa: E731
-    blank = (
-        zeros(T, n, n), zeros(max(T - 1, 0), n, n), zeros(T, n), zeros(),
-        zeros(P, 6), zeros(P, 6, n), jnp.zeros_like(lam.collision),
-    )  # fmt: skip
-    state = (Q, blank, jnp.asarray(config.damping, Q.dtype))
-    Q, lin, _ = jax.lax.fori_loop(0, config.inner_iterations + 1, step, state)
-    return Q, lin[4], lin[6]
+    # a fresh Q's first pass steps from the blank geometry (its step is discarded)
+    state = (Q, assembled(Q, geo), jnp.asarray(config.damping, Q.dtype))
+    first_pass = jnp.where(fresh, 0, 1)
+    Q, (_, geo), _ = jax.lax.fori_loop(first_pass, config.inner_iterations + 1, step, state)
+    return Q, geo
 
 
 def _lbfgs(robot, problem, Q, lam, config: SolverConfig):
@@ -435,6 +448,9 @@ class _OuterState:
     tolerance), or its group has enough usable seeds: its state no longer changes."""
     usable: Array
     """Converged and clear of everything by half the margin (``SolverConfig.stop_fraction``)."""
+    geometry: _Geometry
+    """Gauss-Newton: Q's pose errors and collision rows with their Jacobians, from the last
+    inner pass (zeros before the first outer iteration)."""
 
 
 def _start(robot: Robot, problem: PlanningProblem, Q0: Array, config: SolverConfig) -> _OuterState:
@@ -448,17 +464,28 @@ def _start(robot: Robot, problem: PlanningProblem, Q0: Array, config: SolverConf
     )
     big = jnp.asarray(jnp.inf, Q.dtype)
     no = jnp.asarray(False)
-    return _OuterState(Q, lam, big, big, big, no, no)
+    P, n = len(problem.pose_waypoints), Q.shape[1]
+    blank = _Geometry(
+        e=jnp.zeros((P, 6), Q.dtype),
+        J=jnp.zeros((P, 6, n), Q.dtype),
+        r=jnp.zeros_like(lam.collision),
+        Jr=jnp.zeros((*lam.collision.shape, n), Q.dtype),
+    )
+    return _OuterState(Q, lam, big, big, big, no, no, blank)
 
 
 def _outer_step(
-    robot: Robot, problem: PlanningProblem, state: _OuterState, config: SolverConfig
+    robot: Robot, problem: PlanningProblem, state: _OuterState, config: SolverConfig, fresh
 ) -> _OuterState:
     """One augmented-Lagrangian update: the inner solve, then the multipliers and penalties; a
-    seed that has stopped keeps its state."""
-    inner = _lbfgs if config.inner == "lbfgs" else _gauss_newton
+    seed that has stopped keeps its state. ``fresh``: the first update (``_gauss_newton``)."""
     lam = state.lam
-    Q, pose, rows = inner(robot, problem, state.Q, lam, config)
+    if config.inner == "lbfgs":
+        Q, pose, rows = _lbfgs(robot, problem, state.Q, lam, config)
+        geometry = state.geometry
+    else:
+        Q, geometry = _gauss_newton(robot, problem, state.Q, lam, config, state.geometry, fresh)
+        pose, rows = geometry.e, geometry.r
     v_pose = jnp.max(jnp.abs(pose), initial=0.0)
     v_col = jnp.max(rows, initial=0.0)
     grow = lambda mu, worse: jnp.where(  # noqa: E731
@@ -482,7 +509,7 @@ def _outer_step(
         & (jnp.max(rows[:, :-1], initial=0.0) <= 0.5 * problem.margin)
         & (jnp.max(rows[:, -1:], initial=0.0) <= tilt_row_tolerance(problem))
     )
-    new = _OuterState(Q, lam, v_pose, v_col, improvement, done, usable | done)
+    new = _OuterState(Q, lam, v_pose, v_col, improvement, done, usable | done, geometry)
     return jax.tree_util.tree_map(lambda old, x: jnp.where(state.stopped, old, x), state, new)
 
 
@@ -530,7 +557,7 @@ def solve(
 
     def outer(carry):
         k, state = carry
-        return k + 1, _outer_step(robot, problem, state, config)
+        return k + 1, _outer_step(robot, problem, state, config, k == 0)
 
     start = (jnp.asarray(0), _start(robot, problem, Q0, config))
     _, state = jax.lax.while_loop(keep_going, outer, start)
@@ -568,7 +595,7 @@ def solve_seeds(
     if groups is None:
         groups = jnp.zeros(seeds.shape[0], jnp.int32)
     start = jax.vmap(_start, in_axes=(None, 0, 0, None))(robot, problems, seeds, config)
-    step = jax.vmap(_outer_step, in_axes=(None, 0, 0, None))
+    step = jax.vmap(_outer_step, in_axes=(None, 0, 0, None, None))
 
     def stop_groups(state):
         satisfied = group_satisfied(state.usable, state.stopped, groups, config.stop_fraction)
@@ -580,7 +607,7 @@ def solve_seeds(
 
     def outer(carry):
         k, state = carry
-        return k + 1, stop_groups(step(robot, problems, state, config))
+        return k + 1, stop_groups(step(robot, problems, state, config, k == 0))
 
     _, state = jax.lax.while_loop(keep_going, outer, (jnp.asarray(0), start))
     return jax.vmap(_result, in_axes=(None, 0, 0, None))(robot, problems, state, config)
