@@ -116,12 +116,17 @@ def cold_run(mode: str, seeds: int, cache: str | None) -> dict:
 def task_success(mode: str, tasks: int, seeds: int, batch: int) -> dict:
     base = jaxplan.default_scene()
     scenes = [random_scene(i, base) for i in range(tasks)]
-    outcomes, times, lengths, fallbacks = [], [], [], []
+    outcomes, times, lengths, fallbacks, phases = [], [], [], [], []
     for first in range(0, tasks, batch):
         chunk = scenes[first : first + batch]
+        clock = PhaseClock()
         start = time.perf_counter()
-        plans = plan_many(chunk, mode=mode, num_seeds=seeds, key=first)
+        reporting = "progress" in inspect.signature(_plan_many).parameters  # a parent's may not
+        plans = plan_many(chunk, mode=mode, num_seeds=seeds, key=first,
+                          **({"progress": clock} if reporting else {}))  # fmt: skip
+        clock("end")
         times.append((time.perf_counter() - start) / len(chunk))
+        phases.append({name: t / len(chunk) for name, t in clock.done().items()})
         outcomes += [p.success for p in plans]
         lengths += [float(p.path_length()) if p.success else None for p in plans]
         fallbacks += [int(p.fallback) for p in plans]
@@ -136,6 +141,9 @@ def task_success(mode: str, tasks: int, seeds: int, batch: int) -> dict:
         "path_lengths": lengths,
         "fallbacks": fallbacks,
         "time_per_task_s": {"median": statistics.median(times), "per_call": times},
+        "phases_per_task_s": phases,
+        "phases_note": "per call, each phase's time (from its progress report to the next) over "
+        "the call's tasks",
         "note": "the first call compiles; later calls of the same batch size do not",
     }
 
