@@ -200,9 +200,10 @@ _FLAT: dict[str, tuple[str | None, str]] = {
     "solver": (None, "solver"),
 }
 """Flat setting name -> (layer, field); ``solver`` is a field of ``PlanConfig`` itself."""
-_SOLVER_LATER = {"stop_fraction": 1.0, "pose_correction": False}
+_SOLVER_LATER = {"stop_fraction": 1.0, "pose_correction": False, "carry_linearisation": True}
 """``SolverConfig`` fields added after records were written, with the value that a record
-without them means (it is left out of a record that has it, so old trial keys stay)."""
+without them means (it is left out of a record that has it, so old trial keys stay);
+``carry_linearisation`` changes no result, so records before it mean its default."""
 
 _BEFORE = {
     "sweep": 0,

@@ -91,6 +91,10 @@ class SolverConfig:
     pose_correction: bool | Array = True
     """Gauss-Newton: every trial step is followed by a second-order correction of the pose
     equalities (``corrected_poses``); False: none (the results before it)."""
+    carry_linearisation: bool | Array = True
+    """Gauss-Newton: each outer iteration begins with the previous one's linearisation of its
+    waypoints (only the multipliers changed); False: linearises them again (the same result,
+    one linearisation more per outer iteration: the results before it)."""
     pose_merit_weight: float | Array = 1000.0
     """Gauss-Newton: weight of the pose errors' norms in the merit that accepts steps (an exact
     penalty: larger than the constraints' multipliers)."""
@@ -343,7 +347,8 @@ def _gauss_newton(robot, problem, Q, lam, config: SolverConfig, geo: _Geometry, 
     their Jacobians).
 
     The linearisation is written once, in the loop. ``fresh`` (not batched: the same for every
-    seed): Q was not linearised before (the first outer iteration), and the loop's first pass
+    seed): Q was not linearised before (the first outer iteration; or
+    ``SolverConfig.carry_linearisation`` is off), and the loop's first pass
     linearises it (no step, accepted whatever the merit, the damping kept); otherwise ``geo``
     is Q's geometry, from the previous outer iteration's last pass (only the multipliers
     changed since), and the loop begins with the first trial step: one linearisation fewer
@@ -376,7 +381,7 @@ def _gauss_newton(robot, problem, Q, lam, config: SolverConfig, geo: _Geometry, 
 
     # a fresh Q's first pass steps from the blank geometry (its step is discarded)
     state = (Q, assembled(Q, geo), jnp.asarray(config.damping, Q.dtype))
-    first_pass = jnp.where(fresh, 0, 1)
+    first_pass = jnp.where(fresh | ~jnp.asarray(config.carry_linearisation), 0, 1)
     Q, (_, geo), _ = jax.lax.fori_loop(first_pass, config.inner_iterations + 1, step, state)
     return Q, geo
 

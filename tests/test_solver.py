@@ -146,6 +146,39 @@ def test_inactive_and_active_collision_constraint(scene, robot):
     assert float(result.position_error) < 1e-3
 
 
+def test_the_carried_linearisation_is_a_fresh_one(scene, robot):
+    """Each outer iteration begins with the last one's linearisation of its waypoints: the
+    solve is the one that linearises them again, float64, on a path that a post beside the
+    straight seed pushes aside over several outer iterations (a low collision penalty)."""
+    T, q0 = 3, scene.q_start
+    goal = q0 + np.array([0.6, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    post = collision.obstacles_from_entries(
+        [
+            collision.rounded_box(
+                np.array([0.0, 0.0, 0.4]), 0.03, [0.3, 0.2, 0.4], np.eye(3), "post", "post"
+            )
+        ]
+    )
+    problem = _problem(
+        scene, post, T, [(T, *_palm_target(robot, goal))], interp_points=2, margin=0.003
+    )
+    seed = jnp.asarray(np.linspace(q0, goal, T + 1)[1:])
+    config = dataclasses.replace(
+        CONFIG, outer_iterations=6, inner_iterations=4, collision_penalty=1.0, penalty_growth=10.0
+    )
+    for k in (1, 3):  # not converged after one or three outer iterations
+        early = solve(robot, problem, seed, dataclasses.replace(config, outer_iterations=k))
+        assert int(early.status) != Status.CONVERGED
+    carried = solve(robot, problem, seed, config)
+    fresh = solve(robot, problem, seed, dataclasses.replace(config, carry_linearisation=False))
+    assert int(carried.status) == int(fresh.status) == Status.CONVERGED
+    assert carried.waypoints.dtype == jnp.float64
+    np.testing.assert_allclose(
+        np.asarray(carried.waypoints), np.asarray(fresh.waypoints), rtol=0, atol=1e-12
+    )
+    assert float(carried.cost) == pytest.approx(float(fresh.cost), abs=1e-12)
+
+
 def test_vmap_equals_loop_and_no_recompilation(scene, robot):
     T, q0 = 3, scene.q_start
     goal = q0 + np.array([0.3, 0.1, 0.2, 0.05, -0.3, 0.2, 0.1, 0.0])
