@@ -638,7 +638,7 @@ def run_batch(
     mode: str = "one-step",
     num_seeds: int = 16,
     key: int = 0,
-    batch_size: int = 16,
+    batch_size: int = 1,
     config=None,
     engine: LocalEngine | RayEngine | None = None,
     progress: BatchProgress | None = None,
@@ -822,9 +822,10 @@ def add_batch_command(sub, command) -> Any:
     parser.add_argument(
         "--batch-size",
         type=int,
-        default=16,
+        default=1,
         metavar="N",
-        help="tasks of one structure planned together in one compiled call",
+        help="tasks of one structure planned together in one compiled call (a call runs until "
+        "its slowest task's seeds stop: more than 1 was slower on the CPU and the GPU measured)",
     )
     parser.add_argument(
         "--no-simulate",
