@@ -825,7 +825,7 @@ def add_batch_command(sub, command) -> Any:
         default=1,
         metavar="N",
         help="tasks of one structure planned together in one compiled call (a call runs until "
-        "its slowest task's seeds stop: more than 1 was slower on the CPU and the GPU measured)",
+        "its slowest task's seeds stop: 16 a call was slower than 1 on the CPU measured)",
     )
     parser.add_argument(
         "--no-simulate",

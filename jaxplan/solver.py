@@ -200,7 +200,7 @@ def _normal_equations(problem: PlanningProblem, Q: Array, lam: _Multipliers, geo
     g = step - jnp.concatenate([step[1:], jnp.zeros((1, n), dtype)], axis=0)
     merit = jnp.sum(cost_residual(problem, Q) ** 2)
 
-    # collision rows: each check point lies between two waypoints
+    # collision rows: each check point's rows enter the blocks of the waypoints around it
     r, Jr = geo.r, geo.Jr
     H = 0.5 * lam.mu_collision * jnp.einsum("cri,crj->cij", Jr, Jr)
     gc = 0.5 * jnp.einsum("cri,cr->ci", Jr, lam.mu_collision * r + lam.collision)
