@@ -72,6 +72,15 @@ class ProblemConfig:
     interp_points: int = 5
     """Collision check points between consecutive waypoints (besides the waypoints); 5 from
     ``jaxplan sweep interp`` (``results/sweep_interp_cpu``: 2 loses a task, 8 gains none)."""
+    coarse_interp_points: int | None = 2
+    """A coarse first round: every task's seeds are solved first with this many check points
+    between waypoints (fewer rows, a quicker solve), and a task that no coarse seed plans
+    (none verified; with simulation, none executable) is planned again from the same seeds at
+    ``interp_points``, then with new seeds (``SeedingConfig.rounds``) as without it; so every
+    task that the fine check points plan is planned. Used when fewer than ``interp_points``;
+    None: no coarse round (the plans before it). At 2 alone (no fine round after it) 100
+    random tasks planned as with 5, but 2 of 19 hard varied tasks were lost in one-step
+    (``results/bench_execution_varied_hard19_interp2.json``)."""
     pre_poses: bool = True
     """Constrain the waypoints before the pick and the place to the pre-grasp and pre-place
     poses (``jaxplan.grasps``), so the hand closes in on the object, and carries it into the
@@ -207,6 +216,7 @@ without them means (it is left out of a record that has it, so old trial keys st
 
 _BEFORE = {
     "sweep": 0,
+    "coarse_interp_points": None,
     "rounds": 1,
     "simulate_all": True,
     "fallback_clearance": None,

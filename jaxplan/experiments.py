@@ -451,7 +451,8 @@ def sweep_setting(
         if mode == "two-step":
             return base_config.replace(two_step_waypoints=value // 2), num_seeds
         return base_config.replace(num_waypoints=value, pick_waypoint=value // 2), num_seeds
-    return base_config.replace(interp_points=value), num_seeds
+    # the check points themselves: no coarse round before them
+    return base_config.replace(interp_points=value, coarse_interp_points=None), num_seeds
 
 
 SWEEP_COLUMNS = (

@@ -216,16 +216,16 @@ def plan_many(
     tasks = [None] * len(scenes) if tasks is None else list(tasks)
     if len(tasks) != len(scenes):
         raise ConfigurationError(f"{len(tasks)} tasks given for {len(scenes)} scenes")
-    plans = plan_round(scenes, mode, num_seeds, key, config, mesh, tasks, progress)
-    for round_ in range(1, config.seeding.rounds):
+    rounds = planning_rounds(config, key)
+    first_config, first_key, _ = rounds[0]
+    plans = plan_round(scenes, mode, num_seeds, first_key, first_config, mesh, tasks, progress)
+    for round_config, round_seed, why in rounds[1:]:
         failed = [i for i, p in enumerate(plans) if not p.success]
         if not failed:
             break
-        progress(
-            "retry", f"{len(failed)} task(s) planned again with new seeds (round {round_ + 1})"
-        )
+        progress("retry", f"{len(failed)} task(s) planned again {why}")
         again = plan_round(
-            [scenes[i] for i in failed], mode, num_seeds, round_key(key, round_), config, mesh,
+            [scenes[i] for i in failed], mode, num_seeds, round_seed, round_config, mesh,
             [tasks[i] for i in failed], progress, size=len(scenes),
         )  # fmt: skip
         for i, p in zip(failed, again, strict=True):
@@ -234,6 +234,30 @@ def plan_many(
     done = sum(p.success for p in plans)
     progress("done", f"{done} of {len(plans)} task(s) planned")
     return plans
+
+
+def planning_rounds(config: PlanConfig, key: int | jax.Array) -> list[tuple[PlanConfig, int, str]]:
+    """The rounds a task is planned in until one plans it, each (settings, seed, why): with a
+    coarse round (``ProblemConfig.coarse_interp_points`` fewer than ``interp_points``) first
+    the coarse check points, then the fine ones from the same seed; then
+    ``SeedingConfig.rounds`` - 1 rounds of new seeds."""
+    shape = config.problem
+    coarse = shape.coarse_interp_points
+    if coarse is not None and (
+        isinstance(coarse, bool) or not isinstance(coarse, int | np.integer) or coarse < 0
+    ):
+        raise ConfigurationError(
+            f"coarse_interp_points must be None (no coarse round) or a count >= 0; got {coarse!r}"
+        )
+    fine = [
+        (config, round_key(key, r), f"with new seeds (round {r + 1})")
+        for r in range(max(1, config.seeding.rounds))
+    ]
+    if coarse is None or coarse >= shape.interp_points:
+        return fine
+    points = f"{shape.interp_points} check points between waypoints, from the same seeds"
+    return [(config.replace(interp_points=coarse), fine[0][1], "coarse"),
+            (config, fine[0][1], f"at {points}"), *fine[1:]]  # fmt: skip
 
 
 def round_key(key: int | jax.Array, round_: int) -> int:

@@ -577,36 +577,52 @@ def test_another_pick_object_plans_without_recompiling():
     assert solver_programs() == before
 
 
-def test_a_task_no_seed_plans_is_planned_again_with_new_seeds(scene, monkeypatch):
-    """``SeedingConfig.rounds``: the first task of two is made to fail its first round; only it
-    is planned again, with the next round's seeds, padded to the first round's task count (the
-    same compiled calls), and its planning time is that of both rounds. Two seeds a task: the
-    shapes of ``test_batched_tasks_equal_single_plans_and_do_not_recompile``'s calls."""
+def test_a_task_no_seed_plans_is_planned_again_finer_then_with_new_seeds(scene, monkeypatch):
+    """``ProblemConfig.coarse_interp_points`` and ``SeedingConfig.rounds``: the first task of
+    two is made to fail its coarse first round and then its fine one; only it is planned
+    again, first from the same seeds at the fine check points (the plan it gets without a
+    coarse round), then with the next round's seeds, each padded to the first round's task
+    count (the same compiled calls), and its planning time is that of all three rounds. Two
+    seeds a task: the shapes of ``test_batched_tasks_equal_single_plans_and_do_not_recompile``'s
+    calls."""
     calls = []
     real = pipeline.plan_round
 
-    def first_fails(scenes, mode, num_seeds, key, config, mesh, tasks, progress, size=None):
+    def fails_twice(scenes, mode, num_seeds, key, config, mesh, tasks, progress, size=None):
         out = real(scenes, mode, num_seeds, key, config, mesh, tasks, progress, size)
-        if not calls:
+        if len(calls) < 2:
             out[0] = dataclasses.replace(out[0], best=None)
-        calls.append((len(scenes), key, size, list(out)))  # plan_many replaces in its list
+        calls.append((len(scenes), key, size, config.problem.interp_points, list(out)))
         return out
 
-    monkeypatch.setattr(pipeline, "plan_round", first_fails)
+    monkeypatch.setattr(pipeline, "plan_round", fails_twice)
     config = PlanConfig().replace(simulate=False)
+    fine = config.problem.interp_points
     # key 1: both tasks' first round plans (with key 0 the second task's two seeds miss the
     # tilt bound and the clearance since the pose correction; that too would be replanned)
     planned = plan_many([scene, scene], num_seeds=2, key=1, config=config)
-    assert [(n, k, s) for n, k, s, _ in calls] == [(2, 1, None), (1, pipeline.round_key(1, 1), 2)]
-    first, second = calls[0][3][0], calls[1][3][0]
-    assert planned[0].success and planned[1] is calls[0][3][1]
-    assert not np.array_equal(second.waypoints, first.waypoints)  # new seeds
-    np.testing.assert_array_equal(planned[0].waypoints, second.waypoints)
+    assert [c[:4] for c in calls] == [
+        (2, 1, None, config.problem.coarse_interp_points),
+        (1, 1, 2, fine),
+        (1, pipeline.round_key(1, 1), 2, fine),
+    ]
+    coarse, finer, third = (c[4][0] for c in calls)
+    assert planned[0].success and planned[1] is calls[0][4][1]
+    assert not np.array_equal(finer.waypoints, coarse.waypoints)  # the finer problem
+    assert not np.array_equal(third.waypoints, finer.waypoints)  # new seeds
+    np.testing.assert_array_equal(planned[0].waypoints, third.waypoints)
     assert planned[0].planning_time_s == pytest.approx(
-        first.planning_time_s + first.simulation_time_s + second.planning_time_s
+        sum(p.planning_time_s + p.simulation_time_s for p in (coarse, finer))
+        + third.planning_time_s
     )
-    plan_many([scene], num_seeds=2, config=config.replace(rounds=1))
-    assert len(calls) == 3  # one round only
+    # the fine round is the plan without a coarse round (the padded round's batch: the task
+    # twice, the same program and inputs)
+    calls.append("no coarse round")  # lets every later call's result stand
+    alone = plan_many([scene, scene], num_seeds=2, key=1, config=config.replace(
+        coarse_interp_points=None, rounds=1))[0]  # fmt: skip
+    np.testing.assert_array_equal(alone.waypoints, finer.waypoints)
+    np.testing.assert_array_equal(alone.status, finer.status)
+    assert len(calls) == 5  # one round only
 
 
 def test_round_keys_differ_and_the_first_is_the_key():
