@@ -14,7 +14,10 @@ until one is executable (``simulate_in_rounds``), and the fastest executable one
 without it, the cheapest verified seed. When no converged seed gives a plan, the seeds that
 reach their poses but that the conservative spheres leave short of clear get the same
 treatment, verified with every pair that may not touch ``VerificationConfig.fallback_clearance``
-apart on the real geometry (``Plan.fallback``).
+apart on the real geometry (``Plan.fallback``). A task is planned in rounds until one plans it
+(``planning_rounds``): first at the coarse collision check points
+(``ProblemConfig.coarse_interp_points``), then from the same seeds at the fine ones, then with
+new seeds (``SeedingConfig.rounds``).
 """
 
 from __future__ import annotations
