@@ -132,7 +132,8 @@ class SeedingConfig:
     rounds: int = 2
     """Rounds of seeds: a task that no seed of a round plans (no executable plan; without
     simulation, no verified one) is planned again with new seeds, up to this many rounds in
-    all, as a robot would replan; its planning time includes every round."""
+    all, as a robot would replan; its planning time includes every round. The coarse round
+    (``ProblemConfig.coarse_interp_points``), where there is one, comes before these."""
 
 
 @dataclasses.dataclass(frozen=True)
