@@ -78,8 +78,9 @@ class ProblemConfig:
     (none verified; with simulation, none executable) is planned again from the same seeds at
     ``interp_points``, then with new seeds (``SeedingConfig.rounds``) as without it; so every
     task that the fine check points plan is planned. Used when fewer than ``interp_points``;
-    None: no coarse round (the plans before it). At 2 alone (no fine round after it) 100
-    random tasks planned as with 5, but 2 of 19 hard varied tasks were lost in one-step
+    None: no coarse round (the plans before it). At 2 alone (no fine round after it) 8 random
+    tasks executed as with 5 (``results/bench_execution_random8_interp2.json``), but 2 of 19
+    hard varied tasks were lost in one-step
     (``results/bench_execution_varied_hard19_interp2.json``)."""
     pre_poses: bool = True
     """Constrain the waypoints before the pick and the place to the pre-grasp and pre-place

@@ -246,12 +246,6 @@ def planning_rounds(config: PlanConfig, key: int | jax.Array) -> list[tuple[Plan
     ``SeedingConfig.rounds`` - 1 rounds of new seeds."""
     shape = config.problem
     coarse = shape.coarse_interp_points
-    if coarse is not None and (
-        isinstance(coarse, bool) or not isinstance(coarse, int | np.integer) or coarse < 0
-    ):
-        raise ConfigurationError(
-            f"coarse_interp_points must be None (no coarse round) or a count >= 0; got {coarse!r}"
-        )
     fine = [
         (config, round_key(key, r), f"with new seeds (round {r + 1})")
         for r in range(max(1, config.seeding.rounds))

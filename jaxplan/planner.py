@@ -248,6 +248,13 @@ def check_arguments(mode: str, num_seeds, config: PlanConfig) -> None:
         raise ConfigurationError(
             f"pick_waypoint must be in 1..{shape.num_waypoints - 1}; got {shape.pick_waypoint}"
         )
+    coarse = shape.coarse_interp_points
+    if coarse is not None and (
+        isinstance(coarse, bool) or not isinstance(coarse, int | np.integer) or coarse < 0
+    ):
+        raise ConfigurationError(
+            f"coarse_interp_points must be None (no coarse round) or a count >= 0; got {coarse!r}"
+        )
     fallback = config.verification.fallback_clearance
     if fallback is not None and not (isinstance(fallback, int | float) and fallback >= 0.0):
         raise ConfigurationError(
