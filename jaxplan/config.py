@@ -130,6 +130,13 @@ class SeedingConfig:
     """Std of the Gaussian noise added to seed waypoints, per joint [m, rad]."""
     ik_solver: SolverConfig = dataclasses.field(default_factory=lambda: IK_SOLVER)
     """IK solver settings."""
+    coarse_ik_stop_fraction: float | None = 0.25
+    """The coarse round's IK (``ProblemConfig.coarse_interp_points``) stops once this fraction
+    of a pose's restarts is usable, instead of ``ik_solver``'s (half): on the 2-core CPU the pick
+    IK then mostly ends after its first outer iteration, with about 40 of 128 restarts
+    converged instead of 66 (9 random tasks, a session probe); a task that the coarse round
+    does not plan gets the full IK in the fine round, from the same seed. None: the coarse
+    round's IK is ``ik_solver``'s (the plans before it)."""
     rounds: int = 2
     """Rounds of seeds: a task that no seed of a round plans (no executable plan; without
     simulation, no verified one) is planned again with new seeds, up to this many rounds in
@@ -219,6 +226,7 @@ without them means (it is left out of a record that has it, so old trial keys st
 _BEFORE = {
     "sweep": 0,
     "coarse_interp_points": None,
+    "coarse_ik_stop_fraction": None,
     "rounds": 1,
     "simulate_all": True,
     "fallback_clearance": None,

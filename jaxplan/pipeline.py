@@ -242,7 +242,8 @@ def plan_many(
 def planning_rounds(config: PlanConfig, key: int | jax.Array) -> list[tuple[PlanConfig, int, str]]:
     """The rounds a task is planned in until one plans it, each (settings, seed, why): with a
     coarse round (``ProblemConfig.coarse_interp_points`` fewer than ``interp_points``) first
-    the coarse check points, then the fine ones from the same seed; then
+    the coarse check points (and the quicker IK of ``SeedingConfig.coarse_ik_stop_fraction``),
+    then the fine ones with the full IK from the same seed; then
     ``SeedingConfig.rounds`` - 1 rounds of new seeds."""
     shape = config.problem
     coarse = shape.coarse_interp_points
@@ -253,7 +254,13 @@ def planning_rounds(config: PlanConfig, key: int | jax.Array) -> list[tuple[Plan
     if coarse is None or coarse >= shape.interp_points:
         return fine
     points = f"{shape.interp_points} check points between waypoints, from the same seeds"
-    return [(config.replace(interp_points=coarse), fine[0][1], "coarse"),
+    quick = config.replace(interp_points=coarse)
+    stop = config.seeding.coarse_ik_stop_fraction
+    if stop is not None:
+        quick = quick.replace(
+            ik_solver=dataclasses.replace(config.seeding.ik_solver, stop_fraction=stop)
+        )
+    return [(quick, fine[0][1], "coarse"),
             (config, fine[0][1], f"at {points}"), *fine[1:]]  # fmt: skip
 
 

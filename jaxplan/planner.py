@@ -255,6 +255,14 @@ def check_arguments(mode: str, num_seeds, config: PlanConfig) -> None:
         raise ConfigurationError(
             f"coarse_interp_points must be None (no coarse round) or a count >= 0; got {coarse!r}"
         )
+    stop = config.seeding.coarse_ik_stop_fraction
+    if stop is not None and (
+        isinstance(stop, bool) or not isinstance(stop, int | float) or not 0.0 < stop <= 1.0
+    ):
+        raise ConfigurationError(
+            f"coarse_ik_stop_fraction must be None (the coarse round's IK is ik_solver's) or a "
+            f"fraction in (0, 1]; got {stop!r}"
+        )
     fallback = config.verification.fallback_clearance
     if fallback is not None and not (isinstance(fallback, int | float) and fallback >= 0.0):
         raise ConfigurationError(

@@ -307,6 +307,8 @@ def test_malformed_scene_file_is_an_error(tmp_path):
         ({"mode": "three-step"}, "one-step, two-step"),
         ({"num_seeds": 0}, "num_seeds must be a positive integer"),
         ({"config": PlanConfig().replace(pick_waypoint=10)}, "pick_waypoint must be in 1..9"),
+        ({"config": PlanConfig().replace(coarse_interp_points=-1)}, "coarse_interp_points must"),
+        ({"config": PlanConfig().replace(coarse_ik_stop_fraction=0.0)}, r"fraction in \(0, 1\]"),
     ],
 )
 def test_bad_arguments_name_the_choices(scene, kwargs, match):
@@ -578,10 +580,10 @@ def test_another_pick_object_plans_without_recompiling():
 
 
 def test_a_task_no_seed_plans_is_planned_again_finer_then_with_new_seeds(scene, monkeypatch):
-    """``ProblemConfig.coarse_interp_points`` and ``SeedingConfig.rounds``: the first task of
-    two is made to fail its coarse first round and then its fine one; only it is planned
-    again, first from the same seeds at the fine check points (the plan it gets without a
-    coarse round), then with the next round's seeds, each padded to the first round's task
+    """``ProblemConfig.coarse_interp_points``, ``SeedingConfig.coarse_ik_stop_fraction`` and
+    ``SeedingConfig.rounds``: the first task of two is made to fail its coarse first round
+    (the quicker IK) and then its fine one; only it is planned again, first from the same seeds
+    at the fine check points with the full IK (the plan it gets without a coarse round), then with the next round's seeds, each padded to the first round's task
     count (the same compiled calls), and its planning time is that of all three rounds. Two
     seeds a task: the shapes of ``test_batched_tasks_equal_single_plans_and_do_not_recompile``'s
     calls."""
@@ -592,22 +594,25 @@ def test_a_task_no_seed_plans_is_planned_again_finer_then_with_new_seeds(scene, 
         out = real(scenes, mode, num_seeds, key, config, mesh, tasks, progress, size)
         if len(calls) < 2:
             out[0] = dataclasses.replace(out[0], best=None)
-        calls.append((len(scenes), key, size, config.problem.interp_points, list(out)))
+        ik_stop = config.seeding.ik_solver.stop_fraction
+        calls.append((len(scenes), key, size, config.problem.interp_points, ik_stop, list(out)))
         return out
 
     monkeypatch.setattr(pipeline, "plan_round", fails_twice)
     config = PlanConfig().replace(simulate=False)
-    fine = config.problem.interp_points
+    fine, full_ik = config.problem.interp_points, config.seeding.ik_solver.stop_fraction
+    quick_ik = config.seeding.coarse_ik_stop_fraction
+    assert quick_ik is not None and quick_ik < full_ik
     # key 1: both tasks' first round plans (with key 0 the second task's two seeds miss the
     # tilt bound and the clearance since the pose correction; that too would be replanned)
     planned = plan_many([scene, scene], num_seeds=2, key=1, config=config)
-    assert [c[:4] for c in calls] == [
-        (2, 1, None, config.problem.coarse_interp_points),
-        (1, 1, 2, fine),
-        (1, pipeline.round_key(1, 1), 2, fine),
+    assert [c[:5] for c in calls] == [
+        (2, 1, None, config.problem.coarse_interp_points, quick_ik),
+        (1, 1, 2, fine, full_ik),
+        (1, pipeline.round_key(1, 1), 2, fine, full_ik),
     ]
-    coarse, finer, third = (c[4][0] for c in calls)
-    assert planned[0].success and planned[1] is calls[0][4][1]
+    coarse, finer, third = (c[5][0] for c in calls)
+    assert planned[0].success and planned[1] is calls[0][5][1]
     assert not np.array_equal(finer.waypoints, coarse.waypoints)  # the finer problem
     assert not np.array_equal(third.waypoints, finer.waypoints)  # new seeds
     np.testing.assert_array_equal(planned[0].waypoints, third.waypoints)
