@@ -111,17 +111,16 @@ class Obstacles:
         total = max(slots, -(-n // slots) * slots)
         pad = total - n
 
-        def padded(x, fill):
-            x = jnp.asarray(x)
-            return jnp.concatenate(
-                [x, jnp.broadcast_to(jnp.asarray(fill, x.dtype), (pad, *x.shape[1:]))]
-            )
+        def padded(x, fill):  # on the host, then one array (eager JAX: a dispatch an op)
+            x = np.asarray(x)
+            fill = np.broadcast_to(np.asarray(fill, x.dtype), (pad, *x.shape[1:]))
+            return jnp.asarray(np.concatenate([x, fill]))
 
         return Obstacles(
             names=tuple(f"slot{i}" for i in range(total)),
             body_names=tuple(f"slot{i}" for i in range(total)),
             center=padded(self.center, FAR_AWAY),
-            rot=padded(self.rot, jnp.eye(3)),
+            rot=padded(self.rot, np.eye(3)),
             half=padded(self.half, 0.0),
             radius=padded(self.radius, 0.0),
             is_plane=padded(self.is_plane, False),
@@ -506,6 +505,25 @@ def _balanced_owners(
 
 
 @functools.lru_cache(maxsize=32)
+def _model_partner_table(
+    self_pairs: bytes, hand: bytes, num_carried: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``sphere_model``'s partner table from its pairs' arrays (``np.int64`` self pairs (P, 2)
+    and the robot spheres' in-hand mask, as bytes): the robot's self pairs, then each of
+    ``num_carried`` carried spheres against each robot sphere off the hand."""
+    in_hand = np.frombuffer(hand, bool)
+    num_robot = len(in_hand)
+    pairs = [(int(i), int(j), False) for i, j in np.frombuffer(self_pairs, np.int64).reshape(-1, 2)]
+    pairs += [
+        (s, num_robot + o, True)
+        for o in range(num_carried)
+        for s in range(num_robot)
+        if not in_hand[s]
+    ]
+    return _partner_table(tuple(pairs), num_robot + num_carried)
+
+
+@functools.lru_cache(maxsize=32)
 def _partner_table(
     pairs: tuple[tuple[int, int, bool], ...], num_spheres: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -535,13 +553,13 @@ def sphere_model(
     ``palm_frame``), with every checked pair: the robot's self pairs, and each carried sphere
     against each robot sphere off the hand (host-side)."""
     body = np.asarray(spheres.body)
-    num_robot = len(body)
     center = np.asarray(spheres.center)
     radius = np.asarray(spheres.radius)
     hand = np.asarray(spheres.in_hand)
     group = np.where(hand, GROUP_HAND, GROUP_ROBOT)
     skip = np.asarray(spheres.skip_planes)
-    pairs = [(int(i), int(j), False) for i, j in np.asarray(spheres.self_pairs)]
+    self_pairs = np.ascontiguousarray(np.asarray(spheres.self_pairs, np.int64))
+    k = 0
     if carried is not None and carried.radius.shape[0]:
         if palm_frame not in robot.body_names:
             raise FrameNotFoundError("palm body", palm_frame, robot.body_names)
@@ -552,10 +570,10 @@ def sphere_model(
         radius = np.concatenate([radius, np.asarray(carried.radius)])
         group = np.concatenate([group, np.full(k, GROUP_CARRIED)])
         skip = np.concatenate([skip, np.zeros(k, bool)])
-        pairs += [
-            (s, num_robot + o, True) for o in range(k) for s in range(num_robot) if not hand[s]
-        ]
-    partner, valid, needs_carry = _partner_table(tuple(pairs), len(body))
+    # the table depends on the pairs alone: keyed by their arrays' bytes (a tuple of every
+    # pair, hashed at each call, cost more than the rest of the model)
+    key = (self_pairs.tobytes(), np.ascontiguousarray(hand, bool).tobytes(), k)
+    partner, valid, needs_carry = _model_partner_table(*key)
     return SphereModel(
         body=jnp.asarray(body.astype(np.int32)),
         center=jnp.asarray(center),

@@ -88,17 +88,19 @@ def support_below(obstacles, point: np.ndarray, exclude_body: str) -> str:
     top face): the surface an object stands on. The one support finder of the planner, the
     verifier and the simulation (they take the supports of the task's ``ContactRules``)."""
     best, best_gap = None, np.inf
+    # the obstacles' arrays on the host once (indexing a JAX array is a dispatch each time)
+    centers, rots, halves, radii, planes, active = (np.asarray(x) for x in (
+        obstacles.center, obstacles.rot, obstacles.half, obstacles.radius, obstacles.is_plane,
+        obstacles.active))  # fmt: skip
     for i, name in enumerate(obstacles.names):
-        if obstacles.body_names[i] == exclude_body or bool(obstacles.is_plane[i]):
+        if obstacles.body_names[i] == exclude_body or bool(planes[i]):
             continue
-        if not bool(obstacles.active[i]):
+        if not bool(active[i]):
             continue
-        center, rot, half = (
-            np.asarray(x[i]) for x in (obstacles.center, obstacles.rot, obstacles.half)
-        )
+        center, rot, half = centers[i], rots[i], halves[i]
         local = rot.T @ (np.asarray(point) - center)
         if np.all(np.abs(local[:2]) <= half[:2]):
-            gap = local[2] - half[2] - float(obstacles.radius[i])
+            gap = local[2] - half[2] - float(radii[i])
             if -0.01 <= gap <= 0.02 and gap < best_gap:  # it rests there
                 best, best_gap = name, gap
     if best is None:

@@ -73,7 +73,7 @@ def translated(robot: Robot, q: np.ndarray, offset: np.ndarray) -> np.ndarray:
     names = robot.planning_joint_names
     x, y, lift = (names.index(n) for n in (BASE_X, BASE_Y, ARM_LIFT))
     offset = np.asarray(offset, dtype=float)
-    lo, hi = float(robot.q_lower[lift]), float(robot.q_upper[lift])
+    lo, hi = (float(np.asarray(limit)[lift]) for limit in (robot.q_lower, robot.q_upper))
     out = np.array(q, dtype=float, copy=True)
     out[..., x] += offset[..., 0]
     out[..., y] += offset[..., 1]
@@ -125,6 +125,10 @@ class BaseRouter:
             flat = corners[:, :2] - center[o][:2]
             extent = np.abs(flat @ axes.T).max(axis=0) + radius[o] + inflation
             self.frames.append((center[o][:2], axes, extent))
+        # the footprints as arrays (K, 2), (K, 2, 2), (K, 2): every test is one numpy expression
+        self._centre = np.array([f[0] for f in self.frames]).reshape(-1, 2)
+        self._axes = np.array([f[1] for f in self.frames]).reshape(-1, 2, 2)
+        self._extent = np.array([f[2] for f in self.frames]).reshape(-1, 2)
         nodes = []
         for c, axes, extent in self.frames:
             for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1)):
@@ -132,45 +136,53 @@ class BaseRouter:
         self.nodes = np.array([n for n in nodes if not self._inside_any(n)]).reshape(-1, 2)
         m = len(self.nodes)
         self.edges = np.full((m, m), np.inf)
-        for i in range(m):
-            for j in range(i + 1, m):
-                if self._clear(self.nodes[i], self.nodes[j], ()):
-                    self.edges[i, j] = self.edges[j, i] = np.linalg.norm(
-                        self.nodes[i] - self.nodes[j]
-                    )
+        i, j = np.triu_indices(m, 1)
+        clear = self._clear_many(self.nodes[i], self.nodes[j], ())
+        i, j = i[clear], j[clear]
+        self.edges[i, j] = self.edges[j, i] = np.linalg.norm(self.nodes[i] - self.nodes[j], axis=1)
 
-    def _inside(self, k: int, p: np.ndarray) -> bool:
-        c, axes, extent = self.frames[k]
-        return bool(np.all(np.abs(axes @ (p - c)) < extent))
+    def _local(self, p: np.ndarray) -> np.ndarray:
+        """Points (M, 2) in every footprint's frame (M, K, 2)."""
+        rel = np.asarray(p, float).reshape(-1, 1, 2) - self._centre[None]
+        return np.einsum("kij,mkj->mki", self._axes, rel)
+
+    def _holding(self, p: np.ndarray) -> np.ndarray:
+        """Per footprint (K,), whether it holds the point ``p`` (2,)."""
+        return np.all(np.abs(self._local(p)[0]) < self._extent, axis=1)
 
     def _inside_any(self, p: np.ndarray) -> bool:
-        return any(self._inside(k, p) for k in range(len(self.frames)))
+        return bool(np.any(self._holding(p)))
 
     def _clear(self, a: np.ndarray, b: np.ndarray, ignore) -> bool:
         """Whether the segment a-b misses every footprint (but those in ``ignore``)."""
-        for k, (c, axes, extent) in enumerate(self.frames):
-            if k in ignore:
-                continue
-            p, d = axes @ (a - c), axes @ (b - a)
-            lo, hi = 0.0, 1.0  # Liang-Barsky against the box [-extent, extent]
-            for i in range(2):
-                if abs(d[i]) < 1e-12:
-                    if abs(p[i]) >= extent[i]:
-                        break
-                    continue
-                t0, t1 = sorted(((-extent[i] - p[i]) / d[i], (extent[i] - p[i]) / d[i]))
-                lo, hi = max(lo, t0), min(hi, t1)
-                if lo >= hi:
-                    break
-            else:
-                return False
-        return True
+        return bool(self._clear_many(a, b, ignore)[0])
+
+    def _clear_many(self, a: np.ndarray, b: np.ndarray, ignore) -> np.ndarray:
+        """Per segment a_m-b_m (a and b (M, 2), or one of them (2,)), whether it misses every
+        footprint (but those in ``ignore``): Liang-Barsky against each box [-extent, extent]
+        in its frame, every segment and footprint at once."""
+        a, b = np.broadcast_arrays(np.atleast_2d(a), np.atleast_2d(b))
+        if not len(self.frames):
+            return np.ones(len(a), bool)
+        p = self._local(a)  # (M, K, 2)
+        d = np.einsum("kij,mj->mki", self._axes, b - a)
+        extent = self._extent[None]
+        parallel = np.abs(d) < 1e-12
+        step = np.where(parallel, 1.0, d)
+        t_a, t_b = (-extent - p) / step, (extent - p) / step
+        t0 = np.where(parallel, -np.inf, np.minimum(t_a, t_b))
+        t1 = np.where(parallel, np.inf, np.maximum(t_a, t_b))
+        lo, hi = np.maximum(0.0, t0.max(axis=2)), np.minimum(1.0, t1.min(axis=2))
+        miss = np.any(parallel & (np.abs(p) >= extent), axis=2) | (lo >= hi)
+        hit = ~miss
+        hit[:, list(ignore)] = False
+        return ~np.any(hit, axis=1)
 
     def _out_of(self, p: np.ndarray) -> np.ndarray:
         """``p`` moved out of the footprints that hold it, each time to the nearest side."""
         for _ in range(3):
-            holding = [k for k in range(len(self.frames)) if self._inside(k, p)]
-            if not holding:
+            holding = np.flatnonzero(self._holding(p))
+            if not len(holding):
                 break
             c, axes, extent = self.frames[holding[0]]
             local = axes @ (p - c)
@@ -195,9 +207,7 @@ class BaseRouter:
         if self._clear(a, b, ()):
             return np.zeros((0, 2))
         a_out, b_out = self._out_of(a), self._out_of(b)
-        ignore = tuple(
-            k for k in range(len(self.frames)) if self._inside(k, a_out) or self._inside(k, b_out)
-        )
+        ignore = tuple(int(k) for k in np.flatnonzero(self._holding(a_out) | self._holding(b_out)))
         if self._clear(a_out, b_out, ignore):
             corners = np.zeros((0, 2))
         else:
@@ -213,11 +223,12 @@ class BaseRouter:
         if not len(self.nodes):
             return None
         m = len(self.nodes)
-        reach_a = np.array(
-            [np.linalg.norm(n - a) if self._clear(a, n, ignore) else np.inf for n in self.nodes]
+        nodes = self.nodes
+        reach_a = np.where(
+            self._clear_many(a, nodes, ignore), np.linalg.norm(nodes - a, axis=1), np.inf
         )
-        reach_b = np.array(
-            [np.linalg.norm(n - b) if self._clear(n, b, ignore) else np.inf for n in self.nodes]
+        reach_b = np.where(
+            self._clear_many(nodes, b, ignore), np.linalg.norm(nodes - b, axis=1), np.inf
         )
         dist, prev, done = reach_a.copy(), np.full(m, -1), np.zeros(m, bool)
         for _ in range(m):

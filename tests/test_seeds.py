@@ -74,3 +74,34 @@ def test_seeds_between_anchors_go_around_and_the_anchors_stay():
     for s in range(3):
         path = _polyline(q0[:2], out[s, :-1, :2], goal[:2])
         assert _distance_to_box(path, (2.0, 0.0), 0.0, (0.4, 0.3)).min() > 0.2
+
+
+def test_a_segment_is_clear_exactly_when_no_point_of_it_is_in_a_footprint():
+    """``BaseRouter``'s segment test (every segment against every footprint at once) against
+    points sampled along random segments among three rotated tables: a segment called clear
+    has no sample inside a footprint, one called blocked has a sample inside the footprints
+    grown by 1 mm (a sample can step over the clipped corner of a box)."""
+    boxes = [((2.0, 0.1), 0.3, (0.4, 0.3)), ((0.5, 1.5), -0.8, (0.4, 0.3)),
+             ((1.2, -1.0), 1.2, (0.2, 0.5))]  # fmt: skip
+    tables = [_table(c, yaw, half, name=f"table{i}") for i, (c, yaw, half) in enumerate(boxes)]
+    router = BaseRouter(obstacles_from_entries(tables))
+    rng = np.random.default_rng(3)
+    a, b = rng.uniform(-1.0, 3.5, (2, 400, 2))
+    clear = router._clear_many(a, b, ())
+    assert 40 < clear.sum() < 360  # both kinds are tested
+    t = np.linspace(0.0, 1.0, 4001)[None, :, None]
+    points = a[:, None] + t * (b - a)[:, None]  # (400, 4001, 2)
+
+    def inside(grow):  # in a table's floor rectangle grown by the inflation (and grow)
+        hit = np.zeros(points.shape[:2], bool)
+        for c, yaw, half in boxes:
+            local = (points - np.array(c)) @ _yaw(yaw)[:2, :2]  # rows: R^T (p - c)
+            hit |= np.all(np.abs(local) < np.array(half) + FOOTPRINT_INFLATION + grow, axis=2)
+        return hit.any(axis=1)
+
+    assert not np.any(clear & inside(0.0))
+    assert np.all(clear | inside(1e-3))
+    # one footprint ignored: only the segments it alone blocked become clear
+    ignored = router._clear_many(a, b, (1,))
+    others = BaseRouter(obstacles_from_entries([tables[0], tables[2]]))
+    np.testing.assert_array_equal(ignored, others._clear_many(a, b, ()))
