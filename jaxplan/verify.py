@@ -92,6 +92,7 @@ class _Checker:
         self.obj_geom = model.geom_bodyid == obj_body
         self.pick_support = model.geom(task.pick_support).id
         self.place_support = model.geom(task.place_support).id
+        self._rule_tables: dict = {}
 
     def set_state(self, joints: np.ndarray, palm_T_object=None) -> None:
         """The start state with the robot's joints at ``joints`` (``robot.joint_names`` order)
@@ -158,18 +159,36 @@ class _Checker:
             return None
         g1, g2 = data.contact.geom1[:n], data.contact.geom2[:n]
         dist = data.contact.dist[:n]
-        robot, obj = self.robot_geom, self.obj_geom
-        involved = robot[g1] | robot[g2] | obj[g1] | obj[g2]
-        partner = np.where(obj[g1], g2, np.where(obj[g2], g1, -1))
-        intended = (partner >= 0) & allowed_partner[np.maximum(partner, 0)]
-        by_robot = robot[g1] | robot[g2]
-        shallow = dist >= -PENETRATION_TOLERANCE
-        intended &= shallow if carrying else ~by_robot | shallow
-        bad = np.flatnonzero((dist < self.clearance) & involved & ~intended)
-        if len(bad) == 0:
+        never, if_deep = self._disallowed_pairs(allowed_partner, carrying)
+        bad = (never[g1, g2] | (if_deep[g1, g2] & (dist < -PENETRATION_TOLERANCE))) & (
+            dist < self.clearance
+        )
+        if not bad.any():
             return None
+        bad = np.flatnonzero(bad)
         c = bad[np.argmin(dist[bad])]
         return (self.model.geom(g1[c]).name, self.model.geom(g2[c]).name, float(dist[c]))
+
+    def _disallowed_pairs(
+        self, allowed_partner: np.ndarray, carrying: bool
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``worst_disallowed``'s rule as two (ngeom, ngeom) tables of geom pairs (built once
+        per rule; the rule is looked up at every sample of a trajectory): the pairs whose
+        contact is never allowed (a robot or object geom with a partner the rule does not
+        allow), and the allowed ones that are disallowed deeper than ``PENETRATION_TOLERANCE``
+        (every allowed object contact while ``carrying``, else those with the robot)."""
+        key = (np.asarray(allowed_partner, bool).tobytes(), bool(carrying))
+        if key not in self._rule_tables:
+            robot, obj = self.robot_geom, self.obj_geom
+            involved = robot[:, None] | robot[None] | obj[:, None] | obj[None]
+            ngeom = len(robot)
+            g1, g2 = np.meshgrid(np.arange(ngeom), np.arange(ngeom), indexing="ij")
+            partner = np.where(obj[g1], g2, np.where(obj[g2], g1, -1))
+            intended = (partner >= 0) & allowed_partner[np.maximum(partner, 0)]
+            by_robot = robot[g1] | robot[g2]
+            shallow_only = intended & (True if carrying else by_robot)
+            self._rule_tables[key] = (involved & ~intended, involved & shallow_only)
+        return self._rule_tables[key]
 
 
 def verify_trajectory(

@@ -238,3 +238,66 @@ def test_a_clearance_is_checked_on_the_real_geometry(task, scene):
     report = verify_trajectory(task, waypoints, 3, None, grasp, clearance=0.006)
     assert contacts(report) and nearest in report.worst_contact[:2], report.problems
     assert gap - 1e-6 <= report.worst_contact[2] < 0.006
+
+
+def _disallowed_oracle(check, contacts, allowed_partner, carrying):
+    """The contact rule of ``verify``'s docstring, contact by contact: a contact of a robot or
+    object geom closer than the clearance is disallowed unless it is the object's with a
+    partner the rule allows, no deeper than the penetration tolerance if the object is carried
+    or the partner is the robot's; returns the deepest disallowed one (geoms, distance)."""
+    worst = None
+    for g1, g2, dist in contacts:
+        robot = check.robot_geom[g1] or check.robot_geom[g2]
+        obj = check.obj_geom[g1] or check.obj_geom[g2]
+        if not (robot or obj) or dist >= check.clearance:
+            continue
+        partner = g2 if check.obj_geom[g1] else g1 if check.obj_geom[g2] else None
+        if partner is not None and allowed_partner[partner]:
+            deep = dist < -PENETRATION_TOLERANCE
+            if not deep or not (carrying or check.robot_geom[partner]):
+                continue
+        if worst is None or dist < worst[2]:
+            worst = (g1, g2, dist)
+    return worst
+
+
+@pytest.mark.parametrize("clearance", [0.0, 0.01])
+def test_the_deepest_disallowed_contact_follows_the_contact_rule(task, clearance):
+    """``worst_disallowed`` (its rule tables) against ``_disallowed_oracle`` on random contact
+    sets of the task's model (robot, hand, object, supports and furniture geoms, distances
+    about the tolerances), under every rule a trajectory's samples meet."""
+    from jaxplan.contacts import Allowed
+    from jaxplan.verify import _Checker
+
+    check = _Checker(task, clearance)
+    model = check.model
+    rng = np.random.default_rng(0)
+    special = np.flatnonzero(check.robot_geom | check.obj_geom)
+    special = np.concatenate([special, [check.pick_support, check.place_support]])
+    checked = 0
+    for carrying in (False, True):
+        for flags in np.ndindex(2, 2, 2, 2):
+            hand_object, object_rests, pick_support, place_support = map(bool, flags)
+            allowed = Allowed(carrying=carrying, hand_object=hand_object,
+                              object_rests=object_rests, pick_support=pick_support,
+                              place_support=place_support)  # fmt: skip
+            partner = check.allowed_partners(allowed)
+            for _ in range(40):
+                n = int(rng.integers(1, 12))
+                g1 = rng.choice(special, n)
+                g2 = np.where(rng.random(n) < 0.5, rng.choice(special, n),
+                              rng.integers(0, model.ngeom, n))  # fmt: skip
+                dist = rng.choice([-0.02, -PENETRATION_TOLERANCE * 1.5, -PENETRATION_TOLERANCE * 0.5,
+                                   -1e-4, 0.0, 0.005, 0.02], n) + rng.normal(0, 1e-5, n)  # fmt: skip
+                check.data = dataclasses.make_dataclass("D", ["ncon", "contact"])(
+                    n, dataclasses.make_dataclass("C", ["geom1", "geom2", "dist"])(g1, g2, dist)
+                )
+                got = check.worst_disallowed(partner, carrying)
+                want = _disallowed_oracle(check, zip(g1, g2, dist, strict=True), partner, carrying)
+                if want is None:
+                    assert got is None
+                else:
+                    names = (model.geom(int(want[0])).name, model.geom(int(want[1])).name)
+                    assert got == (*names, float(want[2]))
+                    checked += 1
+    assert checked > 100  # the random sets hold disallowed contacts
