@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import itertools
 import statistics
 import time
 from pathlib import Path
@@ -58,8 +59,8 @@ def main() -> None:
             if not np.all(np.isfinite(waypoints)):
                 continue
             grasp = task.grasps[int(result.grasp[s])]
-            samples = sum(samples_for(a, b, config.verification.resolution)
-                          for a, b in zip(waypoints[:-1], waypoints[1:], strict=True))  # fmt: skip
+            resolution = config.verification.resolution
+            samples = sum(samples_for(a, b, resolution) for a, b in itertools.pairwise(waypoints))
             times, report = [], None
             for _ in range(args.repeats):
                 start = time.perf_counter()
