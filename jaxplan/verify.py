@@ -67,7 +67,7 @@ def samples_for(q_a: np.ndarray, q_b: np.ndarray, resolution: float) -> int:
     return max(2, int(np.ceil(bound / resolution)))
 
 
-class _Checker:
+class ContactChecker:
     """A task's model resolved once for kinematic checks: ids, masks, one ``MjData``. With
     ``clearance`` > 0 a copy of the model whose geoms report contacts up to that far apart."""
 
@@ -206,7 +206,7 @@ def verify_trajectory(
     stays within ``tilt_limit_deg`` at every sample. ``place_waypoint=None`` checks a pick plan
     alone (it ends at the pick). ``clearance`` [m]: how far apart every pair that may not
     touch must be (0: not touching); a closer one is reported as a contact at its distance."""
-    check = _Checker(task, clearance)
+    check = ContactChecker(task, clearance)
     robot = check.robot
     problems: list[str] = []
     lower, upper = np.asarray(robot.q_lower), np.asarray(robot.q_upper)
@@ -280,7 +280,7 @@ def verify_execution(
     between the waypoints is not their straight interpolation, which ``verify_trajectory``
     checks: a corner it cuts is found here. The carried object's tilt stays within
     ``tilt_limit_deg`` at every tick."""
-    check = _Checker(task)
+    check = ContactChecker(task)
     robot = check.robot
     q = np.asarray(q_ref, dtype=float)[: int(release_tick) + 1]
     problems: list[str] = []

@@ -267,9 +267,9 @@ def test_the_deepest_disallowed_contact_follows_the_contact_rule(task, clearance
     sets of the task's model (robot, hand, object, supports and furniture geoms, distances
     about the tolerances), under every rule a trajectory's samples meet."""
     from jaxplan.contacts import Allowed
-    from jaxplan.verify import _Checker
+    from jaxplan.verify import ContactChecker
 
-    check = _Checker(task, clearance)
+    check = ContactChecker(task, clearance)
     model = check.model
     rng = np.random.default_rng(0)
     special = np.flatnonzero(check.robot_geom | check.obj_geom)
