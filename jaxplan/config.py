@@ -132,11 +132,11 @@ class SeedingConfig:
     """IK solver settings."""
     coarse_ik_stop_fraction: float | None = 0.25
     """The coarse round's IK (``ProblemConfig.coarse_interp_points``) stops once this fraction
-    of a pose's restarts is usable, instead of ``ik_solver``'s (half): on the 2-core CPU the pick
-    IK then mostly ends after its first outer iteration, with about 40 of 128 restarts
-    converged instead of 66 (9 random tasks, a session probe); a task that the coarse round
-    does not plan gets the full IK in the fine round, from the same seed. None: the coarse
-    round's IK is ``ik_solver``'s (the plans before it)."""
+    of a pose's restarts is usable, instead of ``ik_solver``'s (half): on the 2-core CPU the
+    IK phase 0.72 s against 1.05 s, the same 60 random one-step tasks planned
+    (``results/bench_settings_coarse_ik_one_step.json``); a task that the coarse round does not
+    plan gets the full IK in the fine round, from the same seed. None: the coarse round's IK
+    is ``ik_solver``'s (the plans before it)."""
     rounds: int = 2
     """Rounds of seeds: a task that no seed of a round plans (no executable plan; without
     simulation, no verified one) is planned again with new seeds, up to this many rounds in
