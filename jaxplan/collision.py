@@ -520,17 +520,16 @@ def _model_partner_table(
         for s in range(num_robot)
         if not in_hand[s]
     ]
-    return _partner_table(tuple(pairs), num_robot + num_carried)
+    return _partner_table(pairs, num_robot + num_carried)
 
 
-@functools.lru_cache(maxsize=32)
 def _partner_table(
-    pairs: tuple[tuple[int, int, bool], ...], num_spheres: int
+    pairs: list[tuple[int, int, bool]], num_spheres: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The padded partner table of ``pairs`` (``_balanced_owners``): partner, valid and
-    needs-carry arrays (S, K), read-only. Kept per pair list: a task's problems (every grasp's,
-    each a few) share one robot and one carried sphere count, so one table."""
-    lists = _balanced_owners(list(pairs), num_spheres)
+    needs-carry arrays (S, K), read-only (``_model_partner_table`` keeps them: a task's
+    problems, every grasp's, share one robot and one carried sphere count, so one table)."""
+    lists = _balanced_owners(pairs, num_spheres)
     width = max(1, max(len(x) for x in lists))
     partner = np.zeros((num_spheres, width), np.int32)
     valid = np.zeros((num_spheres, width), bool)

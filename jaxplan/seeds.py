@@ -101,7 +101,7 @@ class BaseRouter:
     at the pick reaches under a table top)."""
 
     def __init__(self, obstacles: Obstacles, inflation: float = FOOTPRINT_INFLATION):
-        self.frames = []  # (centre (2,), axes (2, 2) rows u and v, half extents (2,))
+        frames = []  # (centre (2,), axes (2, 2) rows u and v, half extents (2,))
         self._routes: dict[tuple[bytes, bytes], np.ndarray] = {}  # route's answers
         center, rot, half = (
             np.asarray(x, float) for x in (obstacles.center, obstacles.rot, obstacles.half)
@@ -124,13 +124,13 @@ class BaseRouter:
             axes = np.array([u, [-u[1], u[0]]])
             flat = corners[:, :2] - center[o][:2]
             extent = np.abs(flat @ axes.T).max(axis=0) + radius[o] + inflation
-            self.frames.append((center[o][:2], axes, extent))
+            frames.append((center[o][:2], axes, extent))
         # the footprints as arrays (K, 2), (K, 2, 2), (K, 2): every test is one numpy expression
-        self._centre = np.array([f[0] for f in self.frames]).reshape(-1, 2)
-        self._axes = np.array([f[1] for f in self.frames]).reshape(-1, 2, 2)
-        self._extent = np.array([f[2] for f in self.frames]).reshape(-1, 2)
+        self._centre = np.array([f[0] for f in frames]).reshape(-1, 2)
+        self._axes = np.array([f[1] for f in frames]).reshape(-1, 2, 2)
+        self._extent = np.array([f[2] for f in frames]).reshape(-1, 2)
         nodes = []
-        for c, axes, extent in self.frames:
+        for c, axes, extent in frames:
             for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1)):
                 nodes.append(c + (np.array([sx, sy]) * extent * 1.001) @ axes)
         self.nodes = np.array([n for n in nodes if not self._inside_any(n)]).reshape(-1, 2)
@@ -162,7 +162,7 @@ class BaseRouter:
         footprint (but those in ``ignore``): Liang-Barsky against each box [-extent, extent]
         in its frame, every segment and footprint at once."""
         a, b = np.broadcast_arrays(np.atleast_2d(a), np.atleast_2d(b))
-        if not len(self.frames):
+        if not len(self._extent):
             return np.ones(len(a), bool)
         p = self._local(a)  # (M, K, 2)
         d = np.einsum("kij,mj->mki", self._axes, b - a)
@@ -184,7 +184,8 @@ class BaseRouter:
             holding = np.flatnonzero(self._holding(p))
             if not len(holding):
                 break
-            c, axes, extent = self.frames[holding[0]]
+            k = holding[0]
+            c, axes, extent = self._centre[k], self._axes[k], self._extent[k]
             local = axes @ (p - c)
             i = int(np.argmin(extent - np.abs(local)))
             local[i] = np.copysign(extent[i] * 1.001, local[i])

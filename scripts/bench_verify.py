@@ -49,6 +49,7 @@ def parse_args() -> argparse.Namespace:
 def main() -> None:
     args = parse_args()
     config = PlanConfig().replace(simulate=False)
+    resolution = config.verification.resolution
     rows = []
     for seed in args.tasks:
         scene = random_scene(seed)
@@ -59,14 +60,13 @@ def main() -> None:
             if not np.all(np.isfinite(waypoints)):
                 continue
             grasp = task.grasps[int(result.grasp[s])]
-            resolution = config.verification.resolution
             samples = sum(samples_for(a, b, resolution) for a, b in itertools.pairwise(waypoints))
             times, report = [], None
             for _ in range(args.repeats):
                 start = time.perf_counter()
                 report = verify_trajectory(
                     task, waypoints, result.pick_waypoint, result.place_waypoint, grasp,
-                    config.verification.resolution, config.problem.tilt_limit_deg,
+                    resolution, config.problem.tilt_limit_deg,
                 )  # fmt: skip
                 times.append(time.perf_counter() - start)
             digest = hashlib.sha256("\n".join(report.problems).encode()).hexdigest()[:12]
